@@ -1,0 +1,219 @@
+"""Face geometry, cell-to-vertex interpolation and the consistent face gradient, as sparse operators.
+
+Pure functions of vertex coordinates on a fixed triangle topology. The topology (`Topology`, built
+once) fixes every index array and sparsity pattern; `geometry(topo, points)` recomputes only the
+numbers, so moving the mesh costs a few vectorised passes and no Python loops.
+
+Consistent face gradient ("diamond" reconstruction). FiPy's two-point flux (u_R − u_L)/|e| is the
+normal derivative only where the line joining the two cell centres, e = x_R − x_L, is parallel to
+the face normal n. In general, with t the unit face tangent and u_a, u_b values at the face's two
+vertices, the gradient g that is exact for linear fields satisfies e·g = u_R − u_L and
+|f| t·g = u_b − u_a, so
+
+    g·n = [(u_R − u_L) − (e·t)(u_b − u_a)/|f|] / (e·n),   g·t = (u_b − u_a)/|f|.
+
+Vertex values come from `P`, a cell-to-vertex interpolation that is exact for linear fields at
+every vertex, boundary vertices included (a weighted least-squares plane through nearby centres).
+
+>>> import numpy as np
+>>> from fvcell.mesh import disk_mesh
+>>> d = disk_mesh(400)
+>>> topo = Topology.from_triangles(d.triangles)
+>>> g = geometry(topo, d.points)
+>>> u = 2 + 3 * g.centres[:, 0] - g.centres[:, 1]          # a linear field
+>>> bool(np.allclose(g.P @ u, 2 + 3 * d.points[:, 0] - d.points[:, 1]))
+True
+>>> gx, gy = g.Gx @ u, g.Gy @ u
+>>> bool(np.allclose(gx[topo.interior], 3) and np.allclose(gy[topo.interior], -1))
+True
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+
+@dataclass(frozen=True)
+class Topology:
+    """Index arrays of a triangle mesh that never change while it moves.
+
+    faces (Nf, 2): vertex pairs, in the order FiPy's `FVMesh` uses; cell_faces (Nc, 3);
+    left/right (Nf,): the cells on either side (right = -1 on the boundary), with FiPy's
+    faceCellIDs convention (left = faceCellIDs[0]); stencil_vertex/stencil_cell: the (vertex, cell)
+    pairs of the interpolation stencil (cells touching the vertex, plus, for boundary vertices,
+    the cells touching its neighbours).
+    """
+
+    triangles: np.ndarray
+    faces: np.ndarray
+    cell_faces: np.ndarray
+    left: np.ndarray
+    right: np.ndarray
+    stencil_vertex: np.ndarray
+    stencil_cell: np.ndarray
+    n_vertices: int
+
+    @property
+    def n_cells(self) -> int:
+        return len(self.triangles)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.faces)
+
+    @property
+    def interior(self) -> np.ndarray:
+        return self.right >= 0
+
+    @property
+    def boundary_faces(self) -> np.ndarray:
+        return np.flatnonzero(self.right < 0)
+
+    @classmethod
+    def from_triangles(cls, triangles) -> "Topology":
+        tri = np.asarray(triangles, dtype=np.int64)
+        nc = len(tri)
+        half = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+        uniq, inv = np.unique(np.sort(half, axis=1), axis=0, return_inverse=True)
+        inv = inv.ravel()
+        cell_faces = inv.reshape(3, nc).T.copy()
+        nf = len(uniq)
+        cell_of_half = np.tile(np.arange(nc), 3)
+        # first occurrence of each face (in cell order, as FiPy's faceCellIDs) is the left cell
+        order = np.lexsort((cell_of_half, inv))
+        inv_s, cell_s = inv[order], cell_of_half[order]
+        first = np.ones(len(inv_s), bool)
+        first[1:] = inv_s[1:] != inv_s[:-1]
+        left = np.empty(nf, np.int64)
+        left[inv_s[first]] = cell_s[first]
+        right = -np.ones(nf, np.int64)
+        right[inv_s[~first]] = cell_s[~first]
+        nv = int(tri.max()) + 1
+        sv, sc = _stencil(tri, uniq, right, nv)
+        return cls(tri, uniq, cell_faces, left, right, sv, sc, nv)
+
+
+def _stencil(tri, faces, right, nv):
+    """(vertex, cell) pairs: the cells around each vertex, widened to the neighbours' cells for
+    boundary vertices, whose own cells can be too few or too collinear for a plane fit."""
+    nc = len(tri)
+    VC = sp.csr_matrix((np.ones(3 * nc), (tri.ravel(), np.repeat(np.arange(nc), 3))), shape=(nv, nc))
+    bverts = np.unique(faces[right < 0].ravel())
+    on_b = np.zeros(nv, bool)
+    on_b[bverts] = True
+    VV = sp.csr_matrix((np.ones(2 * len(faces)), (faces.ravel(), faces[:, ::-1].ravel())), shape=(nv, nv))
+    VV = VV + sp.identity(nv, format="csr")
+    wide = (VV @ VC).tocsr()
+    S = sp.diags(~on_b * 1.0) @ VC + sp.diags(on_b * 1.0) @ wide
+    S = S.tocoo()
+    keep = S.data != 0
+    order = np.lexsort((S.col[keep], S.row[keep]))
+    return S.row[keep][order].astype(np.int64), S.col[keep][order].astype(np.int64)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Numbers of one mesh configuration. Arrays per cell: volumes (Nc,), centres (Nc, 2)
+    (centroids); per face: lengths |f|, unit normals n out of the left cell, unit tangents t
+    (n rotated +90°), midpoints, e = x_R − x_L (x_f − x_L on the boundary), vertex ids a, b with
+    x_b − x_a = |f| t. Sparse operators: P (Nv × Nc) cell-to-vertex; Gx, Gy (Nf × Nc) the consistent
+    face gradient on interior faces (zero rows on the boundary); C (Nc × Nf) face-to-cell incidence
+    with +1 for the left and −1 for the right cell (so C @ (|f| q) is the outward-flux sum)."""
+
+    volumes: np.ndarray
+    centres: np.ndarray
+    lengths: np.ndarray
+    normals: np.ndarray
+    tangents: np.ndarray
+    midpoints: np.ndarray
+    e: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    P: sp.csr_matrix
+    Gn: sp.csr_matrix
+    Gt: sp.csr_matrix
+    C: sp.csr_matrix
+
+    @property
+    def Gx(self):
+        return sp.diags(self.normals[:, 0]) @ self.Gn + sp.diags(self.tangents[:, 0]) @ self.Gt
+
+    @property
+    def Gy(self):
+        return sp.diags(self.normals[:, 1]) @ self.Gn + sp.diags(self.tangents[:, 1]) @ self.Gt
+
+    @property
+    def e_dot_n(self):
+        return np.sum(self.e * self.normals, 1)
+
+    @property
+    def e_dot_t(self):
+        return np.sum(self.e * self.tangents, 1)
+
+
+def cell_volumes(points, triangles):
+    """Triangle areas (positive for counter-clockwise)."""
+    a, b, c = points[triangles[:, 0]], points[triangles[:, 1]], points[triangles[:, 2]]
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def interpolation(topo: Topology, points, centres) -> sp.csr_matrix:
+    """P (Nv × Nc): vertex value = value at the vertex of the weighted least-squares plane through
+    the stencil's cell-centre values, weights 1/|x_c − x_v|²; exact for linear fields."""
+    v, c = topo.stencil_vertex, topo.stencil_cell
+    dx = centres[c] - points[v]
+    w = 1.0 / np.sum(dx * dx, 1)
+    basis = np.column_stack([np.ones(len(v)), dx])  # (K, 3)
+    N = np.zeros((topo.n_vertices, 3, 3))
+    np.add.at(N, v, w[:, None, None] * basis[:, :, None] * basis[:, None, :])
+    row0 = np.linalg.solve(N, np.broadcast_to(np.eye(3)[0], (topo.n_vertices, 3))[..., None])[..., 0]
+    weights = w * np.sum(row0[v] * basis, 1)
+    return sp.csr_matrix((weights, (v, c)), shape=(topo.n_vertices, topo.n_cells))
+
+
+def geometry(topo: Topology, points) -> Geometry:
+    """All geometric numbers and operators for vertex coordinates `points` (Nv, 2)."""
+    points = np.asarray(points, float)
+    tri = topo.triangles
+    vol = cell_volumes(points, tri)
+    cen = points[tri].mean(1)
+    f0, f1 = topo.faces[:, 0], topo.faces[:, 1]
+    d = points[f1] - points[f0]
+    length = np.hypot(d[:, 0], d[:, 1])
+    n = np.column_stack([d[:, 1], -d[:, 0]]) / length[:, None]
+    mid = 0.5 * (points[f0] + points[f1])
+    L, R = topo.left, topo.right
+    interior = R >= 0
+    sign = np.where(np.sum(n * (mid - cen[L]), 1) < 0, -1.0, 1.0)
+    n *= sign[:, None]
+    t = np.column_stack([-n[:, 1], n[:, 0]])
+    # order the face's vertices so that x_b − x_a = |f| t
+    forward = np.sum(d * t, 1) > 0
+    a = np.where(forward, f0, f1)
+    b = np.where(forward, f1, f0)
+    xr = np.where(interior[:, None], cen[np.where(interior, R, 0)], mid)
+    e = xr - cen[L]
+    P = interpolation(topo, points, cen)
+    nf, nc = topo.n_faces, topo.n_cells
+    fi = np.flatnonzero(interior)
+    # tangential difference (u_b − u_a)/|f| on interior faces: rows of P
+    Dt = (sp.csr_matrix((np.ones(len(fi)), (fi, b[fi])), shape=(nf, topo.n_vertices))
+          - sp.csr_matrix((np.ones(len(fi)), (fi, a[fi])), shape=(nf, topo.n_vertices))) @ P
+    Gt = sp.diags(1.0 / length) @ Dt
+    en = np.sum(e * n, 1)
+    et = np.sum(e * t, 1)
+    jump = sp.csr_matrix((np.r_[np.ones(len(fi)), -np.ones(len(fi))], (np.r_[fi, fi], np.r_[R[fi], L[fi]])),
+                         shape=(nf, nc))
+    Gn = (sp.diags(np.where(interior, 1.0 / en, 0.0)) @ (jump - sp.diags(et) @ Gt)).tocsr()
+    C = sp.csr_matrix((np.r_[np.ones(nf), -np.ones(len(fi))], (np.r_[L, R[fi]], np.r_[np.arange(nf), fi])),
+                      shape=(nc, nf))
+    return Geometry(vol, cen, length, n, t, mid, e, a, b, P, Gn.tocsr(), Gt.tocsr(), C)
+
+
+def non_orthogonality_deg(g: Geometry, interior: np.ndarray) -> np.ndarray:
+    """Angle (degrees) between each interior face normal and the line joining the two cell centres."""
+    e = g.e[interior]
+    cosang = np.abs(np.sum(e * g.normals[interior], 1)) / np.hypot(e[:, 0], e[:, 1])
+    return np.degrees(np.arccos(np.clip(cosang, -1, 1)))

@@ -1,0 +1,221 @@
+"""Unit-disk triangle meshes from numpy/scipy, FiPy `Mesh2D` from raw arrays, quality metrics, meshio I/O.
+
+The mesh family is a near-equilateral Delaunay triangulation (Persson–Strang force smoothing of a hex
+lattice) with vertices exactly on r = 1 and on the periphery ring r = l, whose consecutive pairs are
+mesh edges so that δ (D4) jumps on faces. Cell centres are the triangles' circumcentres: for a
+Delaunay mesh the segment joining two circumcentres is orthogonal to the shared edge, which makes
+FiPy's two-point diffusion flux consistent (see `orthogonality`).
+
+>>> m = disk_mesh(1000, l=0.8)
+>>> 850 < m.n_cells < 1150, m.ring_edges_ok
+(True, True)
+>>> q = quality(m.points, m.triangles)
+>>> bool(q.min_angle_deg > 25)
+True
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import Delaunay
+
+from .parameters import MAX_CELLS, MIN_CELLS
+
+
+@dataclass(frozen=True)
+class DiskMesh:
+    """A triangulated unit disk: vertex coordinates (Nv, 2), CCW triangles (Nc, 3), and which
+    vertices lie on the boundary circle and on the ring r = l. Generation time in seconds."""
+
+    points: np.ndarray
+    triangles: np.ndarray
+    boundary: np.ndarray  # vertex indices on r = 1, in angular order
+    ring: np.ndarray  # vertex indices on r = l, in angular order
+    l: float
+    seconds: float
+
+    @property
+    def n_cells(self) -> int:
+        return len(self.triangles)
+
+    @property
+    def ring_edges_ok(self) -> bool:
+        """Whether every consecutive pair of ring vertices is a mesh edge (δ jumps on faces)."""
+        e = edges(self.triangles)
+        have = set(map(tuple, np.sort(e, axis=1).tolist()))
+        pairs = np.sort(np.stack([self.ring, np.roll(self.ring, -1)], 1), axis=1)
+        return all(tuple(p) in have for p in pairs.tolist())
+
+
+def edges(triangles: np.ndarray) -> np.ndarray:
+    """Unique undirected edges (Ne, 2) of a triangulation, each sorted."""
+    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    return np.unique(np.sort(e, axis=1), axis=0)
+
+
+def _spacing(cells: int) -> float:
+    """Edge length h of equilateral triangles whose count covering area π is `cells`."""
+    return float(np.sqrt(4 * np.pi / (np.sqrt(3) * cells)))
+
+
+def _circle(n: int, r: float, offset: float) -> np.ndarray:
+    t = offset + 2 * np.pi * np.arange(n) / n
+    return r * np.stack([np.cos(t), np.sin(t)], 1)
+
+
+def disk_mesh(cells: int, l: float = 0.8, iterations: int = 80) -> DiskMesh:
+    """A unit-disk mesh of about `cells` near-equilateral triangles with a vertex ring on r = l.
+
+    Free vertices start on a hex lattice and are relaxed by Persson–Strang bar forces (distmesh)
+    with the circle and ring vertices fixed; free vertices never cross the ring, so the ring stays
+    a chain of edges (checked). Deterministic: no random numbers.
+    """
+    if not (MIN_CELLS <= cells <= MAX_CELLS):
+        raise ValueError(f"parameter 'cells' = {cells!r} is out of range: allowed {MIN_CELLS} <= cells <= {MAX_CELLS}")
+    if not (0 < l < 1):
+        raise ValueError(f"parameter 'l' = {l!r} is out of range: allowed 0 < l < 1")
+    t0 = time.perf_counter()
+    h = _spacing(cells)
+    nb, nl = max(12, round(2 * np.pi / h)), max(8, round(2 * np.pi * l / h))
+    # Fixed vertices: the circles r = 1 and r = l, each flanked by a row of vertices offset by half a
+    # spacing at one triangle height, so the triangles touching a circle are near-equilateral and
+    # acute (a circumcentre next to a circle then stays inside its triangle).
+    hb, hl = 2 * np.pi / nb * np.sqrt(3) / 2, 2 * np.pi * l / nl * np.sqrt(3) / 2
+    rows = [(nb, 1.0, 0.0), (nl, l, np.pi / nl), (nb, 1 - hb, np.pi / nb),
+            (nl, l - hl, 0.0), (nl, l + hl, 0.0)]
+    fixed = np.concatenate([_circle(n, rr, off) for n, rr, off in rows])
+    # hex lattice, minus points near the fixed rows
+    ny = int(np.ceil(1.2 / (h * np.sqrt(3) / 2)))
+    j, i = np.mgrid[-ny:ny + 1, -ny:ny + 1]
+    lattice = np.stack([h * (i + 0.5 * (j % 2)), h * np.sqrt(3) / 2 * j], -1).reshape(-1, 2)
+    r = np.hypot(*lattice.T)
+    keep = (r < 1 - hb - 0.6 * h) & (np.abs(r - l) > hl + 0.6 * h)
+    free = lattice[keep]
+    inner = np.hypot(*free.T) < l
+    p = np.concatenate([fixed, free])
+    nfix = len(fixed)
+    # radial bounds keep each free vertex in its region, clear of the fixed rows
+    lo = np.where(inner, 0.0, l + hl + 0.3 * h)
+    hi = np.where(inner, l - hl - 0.3 * h, 1 - hb - 0.3 * h)
+
+    def triangulate(p):
+        return Delaunay(p).simplices
+
+    tri = triangulate(p)
+    p_last = p.copy()
+    for _ in range(iterations):
+        if np.max(np.hypot(*(p - p_last).T)) > 0.1 * h:
+            tri, p_last = triangulate(p), p.copy()
+        bars = edges(tri)
+        vec = p[bars[:, 0]] - p[bars[:, 1]]
+        L = np.hypot(*vec.T)
+        L0 = 1.2 * np.sqrt(np.mean(L**2))
+        F = np.maximum(L0 - L, 0) / L
+        fv = F[:, None] * vec
+        tot = np.zeros_like(p)
+        np.add.at(tot, bars[:, 0], fv)
+        np.add.at(tot, bars[:, 1], -fv)
+        pf = p[nfix:] + 0.2 * tot[nfix:]
+        rf = np.hypot(*pf.T)
+        rc = np.clip(rf, lo, hi)
+        pf *= (rc / np.where(rf > 0, rf, 1.0))[:, None]
+        p = np.concatenate([fixed, pf])
+    tri = triangulate(p)
+    tri = _ccw(p, tri)
+    mesh = DiskMesh(points=p, triangles=tri, boundary=np.arange(nb), ring=np.arange(nb, nb + nl), l=l,
+                    seconds=time.perf_counter() - t0)
+    if not mesh.ring_edges_ok:
+        raise RuntimeError(f"disk_mesh({cells}): ring r = {l} is not a chain of mesh edges")
+    return mesh
+
+
+def _ccw(p, tri):
+    a, b, c = p[tri[:, 0]], p[tri[:, 1]], p[tri[:, 2]]
+    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    tri = tri.copy()
+    flip = area2 < 0
+    tri[flip] = tri[flip][:, [0, 2, 1]]
+    return tri
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry and quality
+
+
+def signed_areas(points, triangles):
+    """Signed triangle areas (positive for counter-clockwise)."""
+    a, b, c = points[triangles[:, 0]], points[triangles[:, 1]], points[triangles[:, 2]]
+    return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
+
+
+def circumcentres(points, triangles):
+    """Circumcentres (Nc, 2) of the triangles."""
+    a, b, c = points[triangles[:, 0]], points[triangles[:, 1]], points[triangles[:, 2]]
+    ba, ca = b - a, c - a
+    d = 2 * (ba[:, 0] * ca[:, 1] - ba[:, 1] * ca[:, 0])
+    b2, c2 = np.sum(ba**2, 1), np.sum(ca**2, 1)
+    ux = (ca[:, 1] * b2 - ba[:, 1] * c2) / d
+    uy = (ba[:, 0] * c2 - ca[:, 0] * b2) / d
+    return a + np.stack([ux, uy], 1)
+
+
+@dataclass(frozen=True)
+class Quality:
+    """Mesh quality: min/max angle (degrees), min shape quality 4√3 A / Σ l² (1 = equilateral)."""
+
+    min_angle_deg: float
+    max_angle_deg: float
+    min_quality: float
+
+
+def shape_quality(points, triangles):
+    """Per-triangle 4√3 A / (l1² + l2² + l3²): 1 for equilateral, <= 0 for inverted."""
+    a, b, c = points[triangles[:, 0]], points[triangles[:, 1]], points[triangles[:, 2]]
+    s = np.sum((b - a) ** 2, 1) + np.sum((c - b) ** 2, 1) + np.sum((a - c) ** 2, 1)
+    return 4 * np.sqrt(3) * signed_areas(points, triangles) / s
+
+
+def quality(points, triangles) -> Quality:
+    P = points[triangles]
+    ang = []
+    for k in range(3):  # three corners, vectorised over triangles
+        u = P[:, (k + 1) % 3] - P[:, k]
+        v = P[:, (k + 2) % 3] - P[:, k]
+        cosang = np.sum(u * v, 1) / (np.hypot(*u.T) * np.hypot(*v.T))
+        ang.append(np.degrees(np.arccos(np.clip(cosang, -1, 1))))
+    ang = np.stack(ang, 1)
+    return Quality(float(ang.min()), float(ang.max()), float(shape_quality(points, triangles).min()))
+
+
+# ---------------------------------------------------------------------------------------------
+# meshio
+
+
+def to_meshio(points, triangles, cell_data=None, point_data=None):
+    """A meshio.Mesh with real triangle cells (ParaView reads VTU/XDMF/...)."""
+    import meshio
+
+    cd = {k: [np.asarray(v)] for k, v in (cell_data or {}).items()}
+    return meshio.Mesh(np.column_stack([points, np.zeros(len(points))]), [("triangle", triangles)],
+                       cell_data=cd, point_data=point_data or {})
+
+
+def write_mesh(path, mesh: DiskMesh):
+    """Write a disk mesh with a cell field `delta` (1 outside the ring) in any meshio format."""
+    cen = mesh.points[mesh.triangles].mean(1)
+    delta = (np.hypot(*cen.T) > mesh.l).astype(float)
+    to_meshio(mesh.points, mesh.triangles, {"delta": delta}).write(path)
+
+
+def read_mesh(path):
+    """(points (Nv, 2), CCW triangles (Nc, 3)) from any meshio-readable triangle mesh."""
+    import meshio
+
+    m = meshio.read(path)
+    tri = np.concatenate([c.data for c in m.cells if c.type == "triangle"]) if m.cells else np.empty((0, 3), int)
+    if len(tri) == 0:
+        raise ValueError(f"mesh file {str(path)!r} has no triangle cells")
+    pts = np.asarray(m.points[:, :2], float)
+    return pts, _ccw(pts, tri.astype(np.int64))
