@@ -65,7 +65,7 @@ def _circle(n: int, r: float, offset: float) -> np.ndarray:
     return r * np.stack([np.cos(t), np.sin(t)], 1)
 
 
-def disk_mesh(cells: int, l: float = 0.8, iterations: int = 80) -> DiskMesh:
+def disk_mesh(cells: int, l: float = 0.8, iterations: int = 80, flank: bool = True) -> DiskMesh:
     """A unit-disk mesh of about `cells` near-equilateral triangles with a vertex ring on r = l.
 
     Free vertices start on a hex lattice and are relaxed by Persson–Strang bar forces (distmesh)
@@ -83,15 +83,30 @@ def disk_mesh(cells: int, l: float = 0.8, iterations: int = 80) -> DiskMesh:
     # spacing at one triangle height, so the triangles touching a circle are near-equilateral and
     # acute (a circumcentre next to a circle then stays inside its triangle).
     hb, hl = 2 * np.pi / nb * np.sqrt(3) / 2, 2 * np.pi * l / nl * np.sqrt(3) / 2
-    rows = [(nb, 1.0, 0.0), (nl, l, np.pi / nl), (nb, 1 - hb, np.pi / nb),
-            (nl, l - hl, 0.0), (nl, l + hl, 0.0)]
+    rows = [(nb, 1.0, 0.0), (nl, l, np.pi / nl)]
+    annulus_free = True
+    if flank:
+        rows += [(nl, l - hl, 0.0)]
+        if (1 - hb) - (l + hl) >= 2.0 * h:
+            rows += [(nb, 1 - hb, np.pi / nb), (nl, l + hl, 0.0)]
+        else:
+            # the annulus l < r < 1 is too narrow for free vertices: fill it with fixed rows at
+            # equal radial spacing, alternately offset
+            k = max(0, round((1 - l) / (h * np.sqrt(3) / 2)) - 1)
+            for j in range(1, k + 1):
+                rr = l + j * (1 - l) / (k + 1)
+                nr = round(2 * np.pi * rr / h)
+                rows.append((nr, rr, (j % 2) * np.pi / nr))
+            annulus_free = False
+    else:
+        hb = hl = 0.0
     fixed = np.concatenate([_circle(n, rr, off) for n, rr, off in rows])
     # hex lattice, minus points near the fixed rows
     ny = int(np.ceil(1.2 / (h * np.sqrt(3) / 2)))
     j, i = np.mgrid[-ny:ny + 1, -ny:ny + 1]
     lattice = np.stack([h * (i + 0.5 * (j % 2)), h * np.sqrt(3) / 2 * j], -1).reshape(-1, 2)
     r = np.hypot(*lattice.T)
-    keep = (r < 1 - hb - 0.6 * h) & (np.abs(r - l) > hl + 0.6 * h)
+    keep = (r < 1 - hb - 0.6 * h) & (np.abs(r - l) > hl + 0.6 * h) & ((r < l) | annulus_free)
     free = lattice[keep]
     inner = np.hypot(*free.T) < l
     p = np.concatenate([fixed, free])

@@ -1,0 +1,166 @@
+"""The time stepper: owns the time levels and the history the multistep scheme needs (section 3.3).
+
+One step, data travelling one way: level n (mesh xⁿ, ρaⁿ, ρmⁿ) → flow βⁿ on the mesh at tⁿ (force
+balance, or a prescribed velocity) → vertex velocities → x^{n+1} = xⁿ + τ vⁿ (eq 3.42) → geometry of
+the new mesh (computed once, reused by the next step's flow) → myosin and actin on the new mesh
+(BE for the first step, then the chosen scheme, eqs 3.38–3.40).
+
+Nothing else keeps old values. The flow is a callable `flow(level) -> Flow`; the stepper does not
+know whether it is a force balance or a prescribed field.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import transport
+from .geometry import Geometry, Topology, geometry
+from .kinetics import myosin_diffusivity, reaction, rho_cyt
+from .motion import advance, check_mesh, vertex_velocity
+from .schemes import BE, SCHEMES
+
+
+@dataclass(frozen=True)
+class Level:
+    """One time level: step number n, time tⁿ, vertices xⁿ (Nv, 2), geometry, ρaⁿ, ρmⁿ per cell."""
+
+    n: int
+    t: float
+    points: np.ndarray
+    geom: Geometry
+    rho_a: np.ndarray
+    rho_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class Flow:
+    """The flow at one level: cell velocities β (Nc, 2) and/or vertex velocities (Nv, 2), plus the
+    load diagnostics of the force balance (zero for a prescribed flow)."""
+
+    beta: np.ndarray | None = None
+    vertex: np.ndarray | None = None
+    net_force: tuple = (0.0, 0.0)
+    net_torque: float = 0.0
+
+
+class StepFailure(RuntimeError):
+    """A step failed; the message names the step and time. `level` is the last good level."""
+
+    def __init__(self, message, level):
+        super().__init__(message)
+        self.level = level
+
+
+@dataclass
+class Stepper:
+    """Advance the state by `step()`; `level` is the current level, `flow_now()` its flow (cached).
+
+    model: fvcell.parameters.Model; scheme: a name in fvcell.schemes.SCHEMES (the first step is
+    always BE, eq 3.39–3.40); assembly: "fast" (cached sparse operators) or "fipy" (FiPy terms on
+    an FVMesh moved in place; slower, same equations).
+    """
+
+    topo: Topology
+    level: Level
+    model: object
+    dt: float
+    flow: object
+    scheme: str = "sbdf2"
+    assembly: str = "fast"
+    negative_tolerance: float = 1e-8
+    min_quality: float = 0.05
+    timings: dict = field(default_factory=dict)
+    _flow_cache: Flow | None = None
+    _history: tuple | None = None  # (Vρa, Vρm, VRa) at level n−1
+    _fvmesh: object = None
+
+    @classmethod
+    def start(cls, topo, points, rho_a, rho_m, model, dt, flow, **kw) -> "Stepper":
+        g = geometry(topo, points)
+        level = Level(0, 0.0, np.asarray(points, float), g, np.asarray(rho_a, float), np.asarray(rho_m, float))
+        return cls(topo=topo, level=level, model=model, dt=dt, flow=flow, **kw)
+
+    def _tick(self, key, t0):
+        now = time.perf_counter()
+        self.timings[key] = self.timings.get(key, 0.0) + now - t0
+        return now
+
+    def flow_now(self) -> Flow:
+        if self._flow_cache is None:
+            t0 = time.perf_counter()
+            f = self.flow(self.level)
+            t0 = self._tick("force_balance", t0)
+            if f.vertex is None:
+                f = Flow(f.beta, vertex_velocity(self.level.geom, f.beta), f.net_force, f.net_torque)
+                self._tick("interpolation", t0)
+            self._flow_cache = f
+        return self._flow_cache
+
+    def reaction_mass(self, lev: Level) -> np.ndarray:
+        """V_i R_i at a level: the actin reaction with ρcyt of that level (eq 2.4c)."""
+        V = lev.geom.volumes
+        rc = rho_cyt(V @ lev.rho_a, V.sum(), self.model.rho_tot)
+        return V * reaction(lev.rho_a, rc, self.model)
+
+    def step(self) -> Level:
+        lev, m, dt = self.level, self.model, self.dt
+        n1, t1 = lev.n + 1, (lev.n + 1) * dt
+        where = f" at step {n1}, t = {t1:.6g}"
+        try:
+            vel = self.flow_now().vertex
+            if not np.all(np.isfinite(vel)):
+                raise FloatingPointError(f"non-finite velocity at step {lev.n}, t = {lev.t:.6g}")
+            t0 = time.perf_counter()
+            pts = advance(lev.points, vel, dt)
+            check_mesh(pts, self.topo.triangles, min_quality=self.min_quality, where=where)
+            g = geometry(self.topo, pts)
+            t0 = self._tick("geometry", t0)
+            scheme = BE if (self._history is None or self.scheme == "be") else SCHEMES[self.scheme]
+            V = lev.geom.volumes
+            Ra = self.reaction_mass(lev)
+            hist = self._history or (None, None, None)
+            ba = transport.rhs(scheme, dt, (V * lev.rho_a, hist[0]), (Ra, hist[2]))
+            bm = transport.rhs(scheme, dt, (V * lev.rho_m, hist[1]), (np.zeros_like(V), None))
+            gam_m = transport.face_average(self.topo, myosin_diffusivity(lev.rho_a, m))
+            gam_a = np.full(self.topo.n_faces, m.d)
+            if self.assembly == "fipy":
+                mesh = self._moved_fvmesh(pts)
+                rho_m = transport.solve_fipy(mesh, self.topo, scheme, dt, g, gam_m, bm)[0]
+                rho_a = transport.solve_fipy(mesh, self.topo, scheme, dt, g, gam_a, ba)[0]
+            else:
+                rho_m = transport.solve(scheme, dt, g, gam_m, bm)
+                rho_a = transport.solve(scheme, dt, g, gam_a, ba)
+            self._tick("transport", t0)
+            for name, rho in (("rho_a", rho_a), ("rho_m", rho_m)):
+                if not np.all(np.isfinite(rho)):
+                    raise FloatingPointError(f"{name} is not finite{where}")
+                lo = float(rho.min())
+                if lo < -self.negative_tolerance:
+                    raise FloatingPointError(
+                        f"{name} = {lo:.3g} below -{self.negative_tolerance:g} in cell {int(rho.argmin())}{where}")
+        except (RuntimeError, FloatingPointError, np.linalg.LinAlgError) as err:
+            msg = str(err) if "step" in str(err) else f"{err}{where}"
+            raise StepFailure(msg, lev) from err
+        self._history = (V * lev.rho_a, V * lev.rho_m, Ra)
+        self.level = Level(n1, t1, pts, g, rho_a, rho_m)
+        self._flow_cache = None
+        return self.level
+
+    def _moved_fvmesh(self, pts):
+        from .fvmesh import FVMesh
+
+        if self._fvmesh is None:
+            self._fvmesh = FVMesh(pts, self.topo.triangles)
+        else:
+            self._fvmesh.move(pts)
+        return self._fvmesh
+
+    def history_state(self) -> dict:
+        """Everything needed to continue bit-for-bit: the level and the n−1 history arrays."""
+        lev = self.level
+        h = self._history
+        return {"n": lev.n, "points": lev.points, "rho_a": lev.rho_a, "rho_m": lev.rho_m,
+                "prev_va": None if h is None else h[0], "prev_vm": None if h is None else h[1],
+                "prev_vra": None if h is None else h[2]}

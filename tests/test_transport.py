@@ -1,0 +1,208 @@
+"""Verification of the moving-mesh transport (issue: foundation). Numbers are printed with -s."""
+import numpy as np
+import pytest
+
+from fvcell.geometry import Topology, geometry
+from fvcell.mesh import disk_mesh
+from fvcell.parameters import Model
+from fvcell.scenes import get_scene
+from fvcell.parameters import Initial
+from fvcell.stepper import Flow, Stepper
+from validation.analytic import bessel_mode, uniform_dilution, uniform_kinetics
+
+NO_REACTION = dict(k3=0.0, k4=0.0, e=0.0)
+
+
+def fitted_order(hs, errs):
+    return float(np.polyfit(np.log(hs), np.log(errs), 1)[0])
+
+
+def mesh_and_topology(cells):
+    d = disk_mesh(cells)
+    return d, Topology.from_triangles(d.triangles)
+
+
+def affine_flow(level):
+    """Expansion + shear + rotation: β = G x with a non-symmetric G (∇·β = 0.3 everywhere)."""
+    G = np.array([[0.15, 0.4], [-0.6, 0.15]])
+    return Flow(vertex=level.points @ G.T)
+
+
+def nonlinear_flow(level):
+    x, y = level.points.T
+    v = np.column_stack([0.2 * x + 0.3 * y + 0.1 * np.sin(2 * y) * x,
+                         -0.4 * x + 0.1 * y + 0.15 * x * x])
+    return Flow(vertex=v)
+
+
+def smooth_state(g, seed=3):
+    x, y = g.centres.T
+    ini = Initial(epsilon=0.3, seed=seed)
+    s = get_scene("paper-uniform")
+    return s.rho_a0(x, y, ini), s.rho_m0(x, y, ini)
+
+
+@pytest.mark.parametrize("scheme", ["be", "sbdf2"])
+@pytest.mark.parametrize("flow", [affine_flow, nonlinear_flow], ids=["affine", "nonlinear"])
+def test_myosin_mass_conserved_on_moving_mesh(scheme, flow):
+    d, topo = mesh_and_topology(1000)
+    g = geometry(topo, d.points)
+    ra, rm = smooth_state(g)
+    st = Stepper.start(topo, d.points, ra, rm, Model(), 1e-3, flow, scheme=scheme)
+    m0 = g.volumes @ rm
+    drift = 0.0
+    for _ in range(200):
+        lev = st.step()
+        drift = max(drift, abs(lev.geom.volumes @ lev.rho_m - m0) / m0)
+    area_ratio = lev.geom.volumes.sum() / g.volumes.sum()
+    print(f"\n{scheme} {flow.__name__}: max relative myosin drift over 200 steps {drift:.2e}, area x{area_ratio:.3f}")
+    assert area_ratio > 1.03  # the mesh really moved
+    assert drift <= 1e-12
+
+
+def test_uniform_field_stays_uniform_under_affine_motion():
+    d, topo = mesh_and_topology(1000)
+    st = Stepper.start(topo, d.points, np.full(len(d.triangles), 1.3), np.full(len(d.triangles), 0.7),
+                       Model(**NO_REACTION), 1e-3, affine_flow)
+    for _ in range(200):
+        lev = st.step()
+    spread_m = np.ptp(lev.rho_m) / lev.rho_m.mean()
+    spread_a = np.ptp(lev.rho_a) / lev.rho_a.mean()
+    print(f"\nGCL: relative spread after 200 affine steps rho_m {spread_m:.1e}, rho_a {spread_a:.1e}")
+    assert spread_m < 1e-12 and spread_a < 1e-12
+
+
+def test_volumes_equal_polygon_area_after_1000_steps():
+    d, topo = mesh_and_topology(500)
+    st = Stepper.start(topo, d.points, np.ones(len(d.triangles)), np.ones(len(d.triangles)),
+                       Model(**NO_REACTION), 1e-3, nonlinear_flow)
+    for _ in range(1000):
+        lev = st.step()
+    from fvcell.fvmesh import FVMesh
+
+    poly = FVMesh(lev.points, topo.triangles).polygon_area()
+    rel = abs(lev.geom.volumes.sum() - poly) / poly
+    print(f"\nafter 1000 steps: sum V = {lev.geom.volumes.sum():.15f}, polygon {poly:.15f}, rel {rel:.1e}")
+    assert rel < 1e-13
+
+
+def test_uniform_expansion_dilution_and_first_order_mesh_update():
+    c, T = 0.5, 0.4
+    d, topo = mesh_and_topology(300)
+    errs_rho, errs_area, dts = [], [], [4e-3, 2e-3, 1e-3, 5e-4]
+    for dt in dts:
+        n = len(d.triangles)
+        st = Stepper.start(topo, d.points, np.ones(n), np.ones(n), Model(**NO_REACTION), dt,
+                           lambda lev: Flow(vertex=c * lev.points))
+        A0 = st.level.geom.volumes.sum()
+        for _ in range(round(T / dt)):
+            lev = st.step()
+        rho_ex, area_ex = uniform_dilution(T, c, 1.0, A0)
+        errs_rho.append(np.max(np.abs(lev.rho_m - rho_ex)) / rho_ex)
+        errs_area.append(abs(lev.geom.volumes.sum() - area_ex) / area_ex)
+    o_rho, o_area = fitted_order(dts, errs_rho), fitted_order(dts, errs_area)
+    print("\ndilution dt, rho err, area err:", list(zip(dts, np.round(errs_rho, 8), np.round(errs_area, 8))),
+          f"orders {o_rho:.2f} {o_area:.2f}")
+    # the Euler mesh update x + τβ (eq 3.42) is first order; ρ·V is conserved exactly, so ρ
+    # inherits the area's error
+    assert 0.9 < o_area < 1.1 and 0.9 < o_rho < 1.1
+    assert errs_area[-1] < 1e-3
+
+
+def run_fixed(cells, dt, T, D, scheme="sbdf2"):
+    d, topo = mesh_and_topology(cells)
+    g = geometry(topo, d.points)
+    x, y = g.centres.T
+    u0 = bessel_mode(x, y, 0.0, D)
+    st = Stepper.start(topo, d.points, u0, u0, Model(d=D, **NO_REACTION), dt,
+                       lambda lev: Flow(vertex=np.zeros_like(lev.points)), scheme=scheme)
+    for _ in range(round(T / dt)):
+        lev = st.step()
+    ex = bessel_mode(x, y, T, D)
+    V = g.volumes
+    return np.sqrt(V @ (lev.rho_a - ex) ** 2 / (V @ (ex - 1) ** 2)), lev.rho_a, V
+
+
+def test_bessel_mode_space_order():
+    T, D, dt = 0.02, 0.4, 1e-4
+    cells = [1000, 2000, 4000, 8000]
+    errs = [run_fixed(n, dt, T, D)[0] for n in cells]
+    hs = [1 / np.sqrt(n) for n in cells]
+    order = fitted_order(hs, errs)
+    print("\nBessel space: cells, rel L2:", list(zip(cells, np.round(errs, 6))), f"order {order:.2f}")
+    assert order > 1.6
+    assert errs[-1] < 5e-4
+
+
+def test_sbdf2_time_order_on_fixed_disk():
+    T, D, cells = 0.05, 0.4, 1000
+    _, ref, V = run_fixed(cells, T / 800, T, D)
+    dts = [T / 10, T / 20, T / 40, T / 80]
+    errs = []
+    for dt in dts:
+        _, u, _ = run_fixed(cells, dt, T, D)
+        errs.append(np.sqrt(V @ (u - ref) ** 2 / V.sum()))
+    order = fitted_order(dts, errs)
+    print("\nSBDF2 time: dt, err vs dt/800 run:", list(zip(dts, np.format_float_scientific(0) and np.round(errs, 10))),
+          f"order {order:.2f}")
+    assert 1.8 < order < 2.2
+
+
+@pytest.mark.parametrize("rho_tot", [5.0, 10.0, 16.0])
+def test_uniform_kinetics_against_solve_ivp(rho_tot):
+    T = 0.1
+    d, topo = mesh_and_topology(300)
+    n = len(d.triangles)
+    model = Model(rho_tot=rho_tot, eta1=0.0, eta2=0.0)
+    dts, errs = [4e-4, 2e-4, 1e-4], []
+    for dt in dts:
+        st = Stepper.start(topo, d.points, np.ones(n), np.ones(n), model, dt,
+                           lambda lev: Flow(vertex=np.zeros_like(lev.points)))
+        area = st.level.geom.volumes.sum()
+        ts, vals = [0.0], [1.0]
+        for _ in range(round(T / dt)):
+            lev = st.step()
+            ts.append(lev.t)
+            vals.append(lev.rho_a.mean())
+            assert np.ptp(lev.rho_a) < 1e-10  # stays uniform
+        ref = uniform_kinetics(ts, model, 1.0, area)
+        errs.append(np.max(np.abs(np.array(vals) - ref)))
+    order = fitted_order(dts, errs)
+    print(f"\nkinetics rho_tot={rho_tot}: dt, max err:", list(zip(dts, errs)), f"order {order:.2f}")
+    assert 1.7 < order < 2.3
+    assert errs[-1] < 2e-3
+
+
+def test_fipy_assembly_matches_fast_assembly():
+    d, topo = mesh_and_topology(500)
+    g = geometry(topo, d.points)
+    ra, rm = smooth_state(g)
+    runs = {}
+    for assembly in ("fast", "fipy"):
+        st = Stepper.start(topo, d.points, ra, rm, Model(), 1e-3, nonlinear_flow, assembly=assembly)
+        for _ in range(5):
+            lev = st.step()
+        runs[assembly] = (lev.rho_a, lev.rho_m)
+    da = np.max(np.abs(runs["fast"][0] - runs["fipy"][0]))
+    dm = np.max(np.abs(runs["fast"][1] - runs["fipy"][1]))
+    print(f"\nfast vs FiPy terms after 5 moving steps: |d rho_a| {da:.1e}, |d rho_m| {dm:.1e}")
+    assert da < 1e-9 and dm < 1e-9
+
+
+def test_stale_fipy_term_after_move_is_wrong_and_rebuilt_term_is_right():
+    """FiPy caches geometry in terms: a term built before `move` silently uses the old mesh."""
+    from fipy import CellVariable, DiffusionTerm
+
+    from fvcell.fvmesh import FVMesh
+
+    d, topo = mesh_and_topology(300)
+    mesh = FVMesh(d.points, topo.triangles)
+    u = CellVariable(mesh=mesh, value=np.asarray(mesh.x) ** 2)
+    term = DiffusionTerm(1.0)
+    term.justResidualVector(var=u)  # builds and caches geometry
+    mesh.move(d.points * [2.0, 1.0])  # a non-similar move (a uniform scaling leaves |f|/d unchanged)
+    u.value = np.asarray(mesh.x) ** 2
+    stale = np.asarray(term.justResidualVector(var=u))
+    fresh = np.asarray(DiffusionTerm(1.0).justResidualVector(var=u))
+    print(f"\nstale vs fresh residual differ by {np.max(np.abs(stale - fresh)):.2e}")
+    assert np.max(np.abs(stale - fresh)) > 1e-3 * np.max(np.abs(fresh))
