@@ -1,6 +1,14 @@
-"""fvcell: FiPy finite volumes for the viscous actin–myosin cell-migration model on an evolving disk."""
+"""fvcell: FiPy finite volumes for the viscous actin–myosin cell-migration model on an evolving disk.
+
+>>> import fvcell
+>>> r = fvcell.run("paper-uniform", cells=300, t_end=0.005)
+>>> sorted(r.series)[:3]
+['actin_mass', 'area', 'centroid_x']
+"""
 from .parameters import Initial, Model, Numerics, Parameters
 from .scenes import SCENES, Scene, get_scene
+from .simulation import Result, RunError, run
 
 __version__ = "0.1.0"
-__all__ = ["Initial", "Model", "Numerics", "Parameters", "SCENES", "Scene", "get_scene", "__version__"]
+__all__ = ["Initial", "Model", "Numerics", "Parameters", "Result", "RunError", "SCENES", "Scene", "get_scene",
+           "run", "__version__"]

@@ -161,6 +161,7 @@ class Velocity:
     residual: float
     iterations: int
     seconds: float
+    vertex: np.ndarray | None = None  # (Nv, 2) vertex velocities with the interface-split P
 
 
 class Operator:
@@ -310,8 +311,10 @@ def _solve_load(topo, geom, load, xi, force, torque, cache, delta, t0) -> Veloci
         beta = z - R @ np.linalg.solve(G, R.T @ (vol2 * z))
         lam = np.r_[lam_t, lam_r]
         res = np.linalg.norm(b - (A @ beta - pin * beta) - B @ lam) / max(np.linalg.norm(b), 1e-300)
-    return Velocity(np.column_stack([beta[:nc], beta[nc:]]), np.asarray(force, float), float(torque), lam, load,
-                    float(res), its, time.perf_counter() - t0)
+    cells = np.column_stack([beta[:nc], beta[nc:]])
+    P = sp.csr_matrix((w, (topo.stencil_vertex, topo.stencil_cell)), shape=(topo.n_vertices, nc))
+    return Velocity(cells, np.asarray(force, float), float(torque), lam, load,
+                    float(res), its, time.perf_counter() - t0, P @ cells)
 
 
 def solve_fipy(mesh, topo, geom, rho_a, rho_m, delta, model, *, tol: float = 1e-10, max_sweeps: int = 2000,

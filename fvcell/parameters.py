@@ -138,6 +138,9 @@ class Numerics:
         if not (MIN_CELLS <= self.cells <= MAX_CELLS):
             raise ValueError(
                 f"parameter 'cells' = {self.cells!r} is out of range: allowed {MIN_CELLS} <= cells <= {MAX_CELLS}")
+        if abs(self.t_end / self.dt - round(self.t_end / self.dt)) > 1e-9 * max(1.0, self.t_end / self.dt):
+            raise ValueError(f"parameter 't_end' = {self.t_end!r} is not a whole number of steps of dt = {self.dt!r}: "
+                             f"allowed t_end = k * dt")
         _choice("scheme", self.scheme, SCHEMES)
         if self.output_every < 1:
             raise ValueError(f"parameter 'output_every' = {self.output_every!r} is out of range: allowed >= 1")
@@ -145,8 +148,7 @@ class Numerics:
     @property
     def steps(self) -> int:
         """Number of steps, round(T/τ); T must be a whole number of steps to within 1e-9."""
-        n = round(self.t_end / self.dt)
-        return n
+        return round(self.t_end / self.dt)
 
 
 _GROUPS = {"model": Model, "initial": Initial, "numerics": Numerics}

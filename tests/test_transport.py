@@ -124,7 +124,7 @@ def run_fixed(cells, dt, T, D, scheme="sbdf2"):
 
 
 def test_bessel_mode_space_order():
-    T, D, dt = 0.02, 0.4, 1e-4
+    T, D, dt = 0.02, 0.4, 2e-4
     cells = [1000, 2000, 4000, 8000]
     errs = [run_fixed(n, dt, T, D)[0] for n in cells]
     hs = [1 / np.sqrt(n) for n in cells]

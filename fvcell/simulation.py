@@ -1,0 +1,171 @@
+"""A run of the full model: a scene's mesh and initial state, the force-balance flow, the stepper,
+and the loop that hands each time level to the observers (section 3.3 of the paper).
+
+>>> r = run("paper-uniform", cells=300, t_end=0.01, dt=1e-3)
+>>> len(r.series["t"]), float(r.series["t"][-1])
+(11, 0.01)
+>>> bool(abs(r.series["myosin_mass"][-1] / r.series["myosin_mass"][0] - 1) < 1e-12)
+True
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import force_balance
+from .diagnostics import COLUMNS, integrals
+from .geometry import Topology
+from .mesh import DiskMesh, disk_mesh, shape_quality
+from .parameters import Parameters
+from .scenes import get_scene
+from .stepper import Flow, Level, StepFailure, Stepper
+
+
+class RunError(RuntimeError):
+    """A run stopped mid-way; the message says what failed at which step and time. Everything
+    written so far stays in the output folder."""
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What a run needs before its first step: scene, parameters, mesh, topology, material δ."""
+
+    scene: object
+    params: Parameters
+    disk: DiskMesh
+    topo: Topology
+    delta0: np.ndarray
+
+
+def make_setup(scene: str = "paper-uniform", params: Parameters | None = None, **overrides) -> Setup:
+    """Validate everything (scene name, parameters) and build the mesh; raises before any step."""
+    sc = get_scene(scene)
+    params = (params or Parameters()).with_overrides({**sc.overrides, **overrides})
+    disk = disk_mesh(params.numerics.cells, l=params.model.l)
+    topo = Topology.from_triangles(disk.triangles)
+    centres0 = disk.points[disk.triangles].mean(1)
+    return Setup(sc, params, disk, topo, force_balance.periphery(centres0, params.model.l))
+
+
+@dataclass
+class ForceBalanceFlow:
+    """The flow of the paper: β from the force balance on the current mesh and state (eq 3.38c),
+    δ the material label (D4) or the current radius."""
+
+    topo: Topology
+    model: object
+    delta0: np.ndarray
+    last: object = None
+
+    def delta(self, level: Level) -> np.ndarray:
+        if self.model.periphery == "material":
+            return self.delta0
+        return force_balance.periphery(level.geom.centres, self.model.l)
+
+    def __call__(self, level: Level) -> Flow:
+        v = force_balance.solve(self.topo, level.geom, level.rho_a, level.rho_m, self.delta(level), self.model,
+                                cache=force_balance.operator(self.topo))
+        self.last = v
+        return Flow(beta=v.beta, vertex=v.vertex, net_force=tuple(v.net_force), net_torque=v.net_torque)
+
+
+def initial_stepper(setup: Setup, assembly: str = "fast") -> Stepper:
+    p = setup.params
+    c = setup.disk.points[setup.topo.triangles].mean(1)
+    ra = setup.scene.rho_a0(c[:, 0], c[:, 1], p.initial)
+    rm = setup.scene.rho_m0(c[:, 0], c[:, 1], p.initial)
+    flow = ForceBalanceFlow(setup.topo, p.model, setup.delta0)
+    return Stepper.start(setup.topo, setup.disk.points, ra, rm, p.model, p.numerics.dt, flow,
+                         scheme=p.numerics.scheme, assembly=assembly)
+
+
+def row(level: Level, flow: Flow, model, triangles) -> dict:
+    """The series row of one level (columns `diagnostics.COLUMNS`)."""
+    g = level.geom
+    r = {"t": level.t, **integrals(g.volumes, g.centres, level.rho_a, level.rho_m, model.rho_tot)}
+    r["max_speed"] = float(np.max(np.hypot(flow.vertex[:, 0], flow.vertex[:, 1])))
+    r["min_quality"] = float(shape_quality(level.points, triangles).min())
+    r["net_force_x"], r["net_force_y"] = (float(v) for v in flow.net_force)
+    r["net_torque"] = float(flow.net_torque)
+    return r
+
+
+@dataclass(frozen=True)
+class Result:
+    """series: column -> array (one entry per step, t = 0 included); final: the last Level;
+    snapshots: {t: (points, rho_a, rho_m, |β| per cell)} kept for figures; timings: seconds per part."""
+
+    scene: str
+    params: Parameters
+    series: dict
+    final: Level
+    triangles: np.ndarray
+    snapshots: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    wall_time: float = 0.0
+    out: Path | None = None
+
+
+def snapshot_steps(steps: int, count: int = 5) -> set:
+    """Steps at t = 0, T/4, T/2, 3T/4, T (for the field figures)."""
+    return {round(k * steps / (count - 1)) for k in range(count)}
+
+
+def run(scene: str = "paper-uniform", params: Parameters | None = None, *, out=None, progress: bool = False,
+        figures: bool = True, assembly: str = "fast", command: str | None = None, **overrides) -> Result:
+    """Run `scene` to t_end. `overrides`: any parameter by name (e.g. t_end=1.0, rho_tot=16).
+
+    With `out` (a folder), writes series.csv (flushed every step), run.json, fields/ (VTU + .pvd),
+    and PNG figures. On a mid-run failure raises RunError naming the step and time, after writing
+    what it has (series, figures of the last good state, run.json with the error).
+    """
+    from . import output
+
+    setup = make_setup(scene, params, **overrides)
+    p = setup.params
+    steps = p.numerics.steps
+    stepper = initial_stepper(setup, assembly)
+    observers = [output.Memory()]
+    if out is not None:
+        out = Path(out)
+        observers += [output.RunInfo(out, setup, command), output.SeriesCSV(out),
+                      output.Fields(out, setup, p.numerics.output_every)]
+    if progress:
+        observers.append(output.Progress(steps))
+    keep = snapshot_steps(steps)
+    snaps = {}
+    t_start = time.perf_counter()
+    error = None
+    try:
+        for n in range(steps + 1):
+            lev = stepper.level
+            flow = stepper.flow_now()
+            t0 = time.perf_counter()
+            r = row(lev, flow, p.model, setup.topo.triangles)
+            for o in observers:
+                o.on_level(lev, flow, r)
+            if n in keep:
+                snaps[lev.t] = (lev.points.copy(), lev.rho_a.copy(), lev.rho_m.copy(),
+                                np.hypot(flow.beta[:, 0], flow.beta[:, 1]) if flow.beta is not None else None)
+            stepper.timings["output"] = stepper.timings.get("output", 0.0) + time.perf_counter() - t0
+            if n < steps:
+                stepper.step()
+    except StepFailure as err:
+        error = err
+        lev = err.level  # the last good level goes into the figures
+        snaps.setdefault(lev.t, (lev.points.copy(), lev.rho_a.copy(), lev.rho_m.copy(), None))
+    wall = time.perf_counter() - t_start
+    mem = observers[0]
+    res = Result(scene, p, mem.series(), stepper.level, setup.topo.triangles, snaps, dict(stepper.timings), wall, out)
+    for o in observers:
+        o.finish(res, error)
+    if out is not None and figures:
+        from . import plotting
+
+        plotting.all_figures(res, out)
+    if error is not None:
+        raise RunError(f"run of {scene!r} failed: {error}" + (f"; outputs so far are in {out}" if out else "")) from error
+    return res
