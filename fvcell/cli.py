@@ -37,7 +37,10 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--every", type=str, default=None, help=f"field output every N steps (default {_DEF.output_every})")
     r.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="any parameter by name: " + ", ".join(sorted(Parameters.names())))
-    r.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    r.add_argument("--out", default=None, help="output folder (default runs/latest, or the --resume folder)")
+    r.add_argument("--mesh", default=None, help="use this triangle mesh file (any meshio format) instead of a generated disk")
+    r.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR from its checkpoint.npz (options given here, e.g. --t-end, override)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     m = sub.add_parser("mesh", help="write a unit-disk mesh to a file meshio reads (.vtu, .msh, .xdmf, ...)")
     m.add_argument("--cells", type=int, default=_DEF.cells)
@@ -79,10 +82,11 @@ def main(argv=None) -> int:
                       ("scheme", args.scheme), ("output_every", args.every)):
         if val is not None:
             over[name] = val
+    out = args.out if args.out is not None else (args.resume or "runs/latest")
     try:
-        res = run(args.scene, out=args.out, progress=not args.quiet, command="fvcell " + " ".join(argv or sys.argv[1:]),
-                  **over)
-    except (KeyError, ValueError) as err:
+        res = run(args.scene, out=out, progress=not args.quiet, command="fvcell " + " ".join(argv or sys.argv[1:]),
+                  mesh=args.mesh, resume=args.resume, **over)
+    except (KeyError, ValueError, FileNotFoundError) as err:
         print(f"fvcell: error: {err.args[0] if err.args else err}", file=sys.stderr)
         return 2
     except RunError as err:
@@ -90,5 +94,5 @@ def main(argv=None) -> int:
         return 1
     s = res.series
     print(f"done: {len(s['t']) - 1} steps to t = {s['t'][-1]:g} in {res.wall_time:.1f} s; area {s['area'][0]:.5f} -> "
-          f"{s['area'][-1]:.5f}; outputs in {args.out}")
+          f"{s['area'][-1]:.5f}; outputs in {out}")
     return 0

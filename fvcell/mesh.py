@@ -225,12 +225,74 @@ def write_mesh(path, mesh: DiskMesh):
 
 
 def read_mesh(path):
-    """(points (Nv, 2), CCW triangles (Nc, 3)) from any meshio-readable triangle mesh."""
+    """(points (Nv, 2), triangles (Nc, 3)) as stored in any meshio-readable triangle mesh (not
+    reoriented: `validate_triangulation` checks orientation)."""
     import meshio
 
     m = meshio.read(path)
-    tri = np.concatenate([c.data for c in m.cells if c.type == "triangle"]) if m.cells else np.empty((0, 3), int)
-    if len(tri) == 0:
-        raise ValueError(f"mesh file {str(path)!r} has no triangle cells")
-    pts = np.asarray(m.points[:, :2], float)
-    return pts, _ccw(pts, tri.astype(np.int64))
+    blocks = [c.data for c in m.cells if c.type == "triangle"]
+    other = sorted({c.type for c in m.cells} - {"triangle", "line", "vertex"})
+    if not blocks:
+        raise ValueError(f"mesh file {str(path)!r} has no triangle cells" + (f" (it has {', '.join(other)})" if other else ""))
+    if other:
+        raise ValueError(f"mesh file {str(path)!r} mixes triangles with {', '.join(other)} cells: only triangles are supported")
+    tri = np.concatenate(blocks)
+    pts = np.asarray(m.points, float)
+    if pts.shape[1] == 3 and np.ptp(pts[:, 2]) > 1e-12 * max(np.ptp(pts[:, 0]), 1e-300):
+        raise ValueError(f"mesh file {str(path)!r} is not planar: its z coordinates vary")
+    return pts[:, :2], tri.astype(np.int64)
+
+
+def validate_triangulation(points, triangles, source="mesh") -> DiskMesh:
+    """A DiskMesh from user arrays, or ValueError saying what is wrong: not 2D, unused or missing
+    vertices, degenerate or inconsistently oriented triangles, non-manifold edges, not a single
+    disk-like piece (connected, one boundary loop, Euler characteristic 1). An all-clockwise mesh is
+    reoriented as a whole (that changes nothing physical); a mixed one is refused."""
+    points = np.asarray(points, float)
+    tri = np.asarray(triangles)
+    if points.ndim != 2 or points.shape[1] != 2 or tri.ndim != 2 or tri.shape[1] != 3 or len(tri) == 0:
+        raise ValueError(f"{source}: expected 2D points (N, 2) and triangles (M, 3)")
+    if not np.all(np.isfinite(points)):
+        raise ValueError(f"{source}: vertex coordinates are not all finite")
+    tri = tri.astype(np.int64)
+    if tri.min() < 0 or tri.max() >= len(points):
+        raise ValueError(f"{source}: triangles refer to vertices outside 0..{len(points) - 1}")
+    used = np.zeros(len(points), bool)
+    used[tri.ravel()] = True
+    if not used.all():
+        raise ValueError(f"{source}: {int((~used).sum())} vertices belong to no triangle")
+    area = signed_areas(points, tri)
+    scale = np.mean(np.abs(area))
+    if np.any(np.abs(area) <= 1e-12 * scale):
+        raise ValueError(f"{source}: {int(np.sum(np.abs(area) <= 1e-12 * scale))} degenerate (zero-area) triangles")
+    half = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    uniq, counts = np.unique(np.sort(half, axis=1), axis=0, return_counts=True)
+    if np.any(counts > 2):
+        raise ValueError(f"{source}: not a manifold: {int(np.sum(counts > 2))} edges are shared by more than two triangles")
+    if np.all(area < 0):
+        tri, area = tri[:, [0, 2, 1]], -area
+    if np.any(area < 0):
+        raise ValueError(f"{source}: triangles are not consistently oriented ({int(np.sum(area < 0))} of {len(tri)} "
+                         "are clockwise)")
+    half = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    directed, dcount = np.unique(half, axis=0, return_counts=True)
+    if np.any(dcount > 1):
+        raise ValueError(f"{source}: triangles are not consistently oriented (an edge is used twice in one direction)")
+    nv, ne, nf = len(points), len(uniq), len(tri)
+    bnd = uniq[counts == 1]
+    deg = np.bincount(bnd.ravel(), minlength=nv)
+    if np.any(deg > 2):
+        raise ValueError(f"{source}: not a manifold: {int(np.sum(deg > 2))} boundary vertices are pinch points")
+    import scipy.sparse as _sp
+    from scipy.sparse.csgraph import connected_components
+
+    g = _sp.coo_matrix((np.ones(ne), (uniq[:, 0], uniq[:, 1])), shape=(nv, nv))
+    ncomp = connected_components(g, directed=False)[0]
+    bg = _sp.coo_matrix((np.ones(len(bnd)), (bnd[:, 0], bnd[:, 1])), shape=(nv, nv))
+    nloops = connected_components(bg, directed=False)[0] - int(np.sum(deg == 0))
+    if ncomp != 1 or nloops != 1 or nv - ne + nf != 1:
+        raise ValueError(f"{source}: not disk-like: {ncomp} connected pieces, {nloops} boundary loops, "
+                         f"Euler characteristic {nv - ne + nf} (a disk has 1, 1, 1)")
+    bverts = np.unique(bnd)
+    return DiskMesh(points=points, triangles=tri, boundary=bverts, ring=np.array([], np.int64), l=float("nan"),
+                    seconds=0.0)

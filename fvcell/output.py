@@ -36,13 +36,25 @@ class Memory:
 
 
 class SeriesCSV:
-    """series.csv: one row per step, the columns of `diagnostics.COLUMNS`, flushed as it goes."""
+    """series.csv: one row per step, the columns of `diagnostics.COLUMNS`, flushed as it goes.
+    `resume_from=n`: keep the existing rows of steps < n and continue after them."""
 
-    def __init__(self, out: Path, name="series.csv"):
+    def __init__(self, out: Path, name="series.csv", resume_from=None):
         out.mkdir(parents=True, exist_ok=True)
         self.path = out / name
+        self._kept = []
+        if resume_from is not None and self.path.exists():
+            lines = self.path.read_text().splitlines()[1:]
+            rows = [[float(v) for v in ln.split(",")] for ln in lines if ln.count(",") == len(COLUMNS) - 1]
+            self._kept = rows[:resume_from]  # row k is step k
         self.f = open(self.path, "w", buffering=1)
         self.f.write(",".join(COLUMNS) + "\n")
+        for r in self._kept:
+            self.f.write(",".join(repr(v) for v in r) + "\n")
+        self.f.flush()
+
+    def kept_rows(self):
+        return [list(r) for r in self._kept]
 
     def on_level(self, level, flow, row):
         self.f.write(",".join(repr(float(row[c])) for c in COLUMNS) + "\n")
@@ -69,11 +81,20 @@ class RunInfo:
     """run.json: scene, every parameter, the seed, versions, command line, mesh facts, and at the
     end the status (completed or the error), wall time and per-part timings."""
 
-    def __init__(self, out: Path, setup, command=None):
+    def __init__(self, out: Path, setup, command=None, resumed_from=None):
         from .mesh import quality
 
         out.mkdir(parents=True, exist_ok=True)
         self.path = out / "run.json"
+        if resumed_from is not None and self.path.exists():
+            self.info = json.loads(self.path.read_text())
+            self.info.setdefault("resumed", []).append(
+                {"from_step": int(resumed_from), "command": command if command is not None else " ".join(sys.argv),
+                 "at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "parameters": setup.params.to_dict()})
+            self.info["parameters"] = setup.params.to_dict()
+            self.info["status"] = "running"
+            self._write()
+            return
         q = quality(setup.disk.points, setup.disk.triangles)
         self.info = {
             "scene": setup.scene.name, "description": setup.scene.description,
@@ -112,11 +133,17 @@ class Fields:
     cell data rho_a, rho_m, beta (3-vector for ParaView), delta; point data velocity;
     fields.pvd lists the frames with their times."""
 
-    def __init__(self, out: Path, setup, every: int):
+    def __init__(self, out: Path, setup, every: int, resume_from=None):
         self.dir = out / "fields"
         self.dir.mkdir(parents=True, exist_ok=True)
         self.pvd = out / "fields.pvd"
         self.every, self.frames = every, []
+        if resume_from is not None and self.pvd.exists():
+            import re
+
+            for t, f in re.findall(r'timestep="([^"]+)" part="0" file="([^"]+)"', self.pvd.read_text()):
+                if int(re.search(r"frame_(\d+)", f).group(1)) < resume_from:
+                    self.frames.append((float(t), f))
         self.tri, self.delta0 = setup.topo.triangles, setup.delta0
         self.last_n = setup.params.numerics.steps
 
@@ -138,8 +165,10 @@ class Fields:
         m.write(self.dir / name)
         self.frames.append((level.t, f"fields/{name}"))
         items = "\n".join(f'    <DataSet timestep="{t!r}" part="0" file="{f}"/>' for t, f in self.frames)
-        self.pvd.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
-                            f"  <Collection>\n{items}\n  </Collection>\n</VTKFile>\n")
+        tmp = self.pvd.with_suffix(".pvd.tmp")
+        tmp.write_text('<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1">\n'
+                       f"  <Collection>\n{items}\n  </Collection>\n</VTKFile>\n")
+        tmp.replace(self.pvd)
 
     def finish(self, result, error):
         pass
@@ -148,8 +177,8 @@ class Fields:
 class Progress:
     """One line on stderr every `seconds`: steps done, simulated time, elapsed, ETA."""
 
-    def __init__(self, steps: int, seconds: float = 2.0, stream=None):
-        self.steps, self.seconds, self.stream = steps, seconds, stream or sys.stderr
+    def __init__(self, steps: int, seconds: float = 2.0, stream=None, start: int = 0):
+        self.steps, self.seconds, self.stream, self.start = steps, seconds, stream or sys.stderr, start
         self.t0 = self.last = time.perf_counter()
 
     def on_level(self, level, flow, row):
@@ -158,7 +187,7 @@ class Progress:
             return
         self.last = now
         el = now - self.t0
-        eta = el / max(level.n, 1) * (self.steps - level.n)
+        eta = el / max(level.n - self.start, 1) * (self.steps - level.n)
         self.stream.write(f"step {level.n}/{self.steps}  t = {level.t:.4f}  area = {row['area']:.5f}  "
                           f"elapsed {el:.0f} s  ETA {eta:.0f} s\n")
         self.stream.flush()

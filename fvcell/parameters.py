@@ -122,13 +122,15 @@ class Initial:
 
 @dataclass(frozen=True)
 class Numerics:
-    """Time step τ (dt), end time T (t_end), target cell count, scheme, output cadence in steps."""
+    """Time step τ (dt), end time T (t_end), target cell count, scheme, field-output and
+    checkpoint cadences in steps."""
 
     dt: float = 1e-3
     t_end: float = 4.0
     cells: int = 5000
     scheme: str = "sbdf2"
     output_every: int = 100
+    checkpoint_every: int = 200
 
     def __post_init__(self):
         _positive("dt", self.dt, "time step")
@@ -144,6 +146,9 @@ class Numerics:
         _choice("scheme", self.scheme, SCHEMES)
         if self.output_every < 1:
             raise ValueError(f"parameter 'output_every' = {self.output_every!r} is out of range: allowed >= 1")
+        if self.checkpoint_every < 0:
+            raise ValueError(f"parameter 'checkpoint_every' = {self.checkpoint_every!r} is out of range: "
+                             "allowed >= 0 (0: only on failure)")
 
     @property
     def steps(self) -> int:

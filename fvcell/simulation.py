@@ -24,6 +24,14 @@ from .scenes import get_scene
 from .stepper import Flow, Level, StepFailure, Stepper
 
 
+RESIDUAL_LIMIT = 1e-8  # relative residual of the force balance beyond which a solve counts as failed
+
+
+def force_balance_error(v, level):
+    return FloatingPointError(f"force-balance solve did not converge (relative residual {v.residual:.2e} > "
+                              f"{RESIDUAL_LIMIT:g}) at step {level.n}, t = {level.t:.6g}")
+
+
 class RunError(RuntimeError):
     """A run stopped mid-way; the message says what failed at which step and time. Everything
     written so far stays in the output folder."""
@@ -40,14 +48,29 @@ class Setup:
     delta0: np.ndarray
 
 
-def make_setup(scene: str = "paper-uniform", params: Parameters | None = None, **overrides) -> Setup:
-    """Validate everything (scene name, parameters) and build the mesh; raises before any step."""
+def make_setup(scene: str = "paper-uniform", params: Parameters | None = None, *, mesh=None, **overrides) -> Setup:
+    """Validate everything (scene name, parameters, mesh file) and build the mesh; raises before any
+    step. `mesh`: a meshio-readable triangle mesh file to use instead of the generated disk."""
     sc = get_scene(scene)
     params = (params or Parameters()).with_overrides({**sc.overrides, **overrides})
-    disk = disk_mesh(params.numerics.cells, l=params.model.l)
+    if mesh is not None:
+        from .mesh import read_mesh, validate_triangulation
+
+        disk = validate_triangulation(*read_mesh(mesh), source=f"mesh file {str(mesh)!r}")
+    else:
+        disk = disk_mesh(params.numerics.cells, l=params.model.l)
     topo = Topology.from_triangles(disk.triangles)
     centres0 = disk.points[disk.triangles].mean(1)
     return Setup(sc, params, disk, topo, force_balance.periphery(centres0, params.model.l))
+
+
+def setup_from_checkpoint(data: dict, meta: dict, **overrides) -> Setup:
+    """The Setup of a checkpointed run (its own mesh, δ and parameters; `overrides` may extend
+    numerics such as t_end)."""
+    params = meta["params"].with_overrides(overrides)
+    disk = DiskMesh(points=data["points0"], triangles=data["triangles"], boundary=data["boundary"],
+                    ring=data["ring"], l=params.model.l, seconds=0.0)
+    return Setup(get_scene(meta["scene"]), params, disk, Topology.from_triangles(disk.triangles), data["delta0"])
 
 
 @dataclass
@@ -68,6 +91,8 @@ class ForceBalanceFlow:
     def __call__(self, level: Level) -> Flow:
         v = force_balance.solve(self.topo, level.geom, level.rho_a, level.rho_m, self.delta(level), self.model,
                                 cache=force_balance.operator(self.topo))
+        if not (v.residual <= RESIDUAL_LIMIT) or not np.all(np.isfinite(v.beta)):
+            raise force_balance_error(v, level)
         self.last = v
         return Flow(beta=v.beta, vertex=v.vertex, net_force=tuple(v.net_force), net_torque=v.net_torque)
 
@@ -115,32 +140,48 @@ def snapshot_steps(steps: int, count: int = 5) -> set:
 
 
 def run(scene: str = "paper-uniform", params: Parameters | None = None, *, out=None, progress: bool = False,
-        figures: bool = True, assembly: str = "fast", command: str | None = None, **overrides) -> Result:
+        figures: bool = True, assembly: str = "fast", command: str | None = None, mesh=None, resume=None,
+        **overrides) -> Result:
     """Run `scene` to t_end. `overrides`: any parameter by name (e.g. t_end=1.0, rho_tot=16).
 
     With `out` (a folder), writes series.csv (flushed every step), run.json, fields/ (VTU + .pvd),
-    and PNG figures. On a mid-run failure raises RunError naming the step and time, after writing
-    what it has (series, figures of the last good state, run.json with the error).
+    checkpoint.npz every `checkpoint_every` steps, and PNG figures. `resume`: a run folder with a
+    checkpoint; the run continues there from its last checkpoint (`overrides` may extend t_end).
+    On a mid-run failure raises RunError naming the step and time, after writing what it has
+    (series, a checkpoint of the last good state, figures, run.json with the error).
     """
-    from . import output
+    from . import checkpoint, output
 
-    setup = make_setup(scene, params, **overrides)
+    if resume is not None:
+        data, meta = checkpoint.load(resume)
+        setup = setup_from_checkpoint(data, meta, **overrides)
+        out = Path(resume) if out is None else Path(out)
+        flow = ForceBalanceFlow(setup.topo, setup.params.model, setup.delta0)
+        stepper = Stepper.restore(setup.topo, data, setup.params.model, setup.params.numerics.dt, flow,
+                                  scheme=setup.params.numerics.scheme, assembly=assembly)
+        scene = setup.scene.name
+    else:
+        setup = make_setup(scene, params, mesh=mesh, **overrides)
+        stepper = initial_stepper(setup, assembly)
     p = setup.params
-    steps = p.numerics.steps
-    stepper = initial_stepper(setup, assembly)
+    steps, n0 = p.numerics.steps, stepper.level.n
     observers = [output.Memory()]
     if out is not None:
         out = Path(out)
-        observers += [output.RunInfo(out, setup, command), output.SeriesCSV(out),
-                      output.Fields(out, setup, p.numerics.output_every)]
+        observers += [output.RunInfo(out, setup, command, resumed_from=n0 if resume is not None else None),
+                      output.SeriesCSV(out, resume_from=n0 if resume is not None else None),
+                      output.Fields(out, setup, p.numerics.output_every, resume_from=n0 if resume is not None else None)]
+        if resume is not None:
+            observers[0].rows = observers[2].kept_rows()  # the series before the checkpoint
     if progress:
-        observers.append(output.Progress(steps))
+        observers.append(output.Progress(steps, start=n0))
     keep = snapshot_steps(steps)
     snaps = {}
+    every = p.numerics.checkpoint_every
     t_start = time.perf_counter()
     error = None
     try:
-        for n in range(steps + 1):
+        for n in range(n0, steps + 1):
             lev = stepper.level
             flow = stepper.flow_now()
             t0 = time.perf_counter()
@@ -150,13 +191,17 @@ def run(scene: str = "paper-uniform", params: Parameters | None = None, *, out=N
             if n in keep:
                 snaps[lev.t] = (lev.points.copy(), lev.rho_a.copy(), lev.rho_m.copy(),
                                 np.hypot(flow.beta[:, 0], flow.beta[:, 1]) if flow.beta is not None else None)
+            if out is not None and every and n % every == 0 and n > n0:
+                checkpoint.save(out, stepper, setup)
             stepper.timings["output"] = stepper.timings.get("output", 0.0) + time.perf_counter() - t0
             if n < steps:
                 stepper.step()
-    except StepFailure as err:
-        error = err
-        lev = err.level  # the last good level goes into the figures
+    except (StepFailure, FloatingPointError, RuntimeError) as err:
+        error = err if isinstance(err, StepFailure) else StepFailure(str(err), stepper.level)
+        lev = stepper.level  # the last good level: checkpointed and shown in the figures
         snaps.setdefault(lev.t, (lev.points.copy(), lev.rho_a.copy(), lev.rho_m.copy(), None))
+        if out is not None:
+            checkpoint.save(out, stepper, setup)
     wall = time.perf_counter() - t_start
     mem = observers[0]
     res = Result(scene, p, mem.series(), stepper.level, setup.topo.triangles, snaps, dict(stepper.timings), wall, out)
@@ -167,5 +212,6 @@ def run(scene: str = "paper-uniform", params: Parameters | None = None, *, out=N
 
         plotting.all_figures(res, out)
     if error is not None:
-        raise RunError(f"run of {scene!r} failed: {error}" + (f"; outputs so far are in {out}" if out else "")) from error
+        raise RunError(f"run of {scene!r} failed: {error}" + (f"; outputs so far and a checkpoint of the last good "
+                                                                f"state are in {out}" if out else "")) from error
     return res

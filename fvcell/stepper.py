@@ -158,9 +158,22 @@ class Stepper:
         return self._fvmesh
 
     def history_state(self) -> dict:
-        """Everything needed to continue bit-for-bit: the level and the n−1 history arrays."""
-        lev = self.level
-        h = self._history
-        return {"n": lev.n, "points": lev.points, "rho_a": lev.rho_a, "rho_m": lev.rho_m,
-                "prev_va": None if h is None else h[0], "prev_vm": None if h is None else h[1],
-                "prev_vra": None if h is None else h[2]}
+        """Everything needed to continue exactly: step n, vertices, ρaⁿ, ρmⁿ and the n−1 history
+        (V ρa, V ρm, V Ra at n−1; absent before the first step)."""
+        lev, h = self.level, self._history
+        state = {"n": np.array(lev.n), "points": lev.points, "rho_a": lev.rho_a, "rho_m": lev.rho_m}
+        if h is not None:
+            state.update(prev_va=h[0], prev_vm=h[1], prev_vra=h[2])
+        return state
+
+    @classmethod
+    def restore(cls, topo, state: dict, model, dt, flow, **kw) -> "Stepper":
+        """A stepper that continues from `history_state()` output (the inverse of it)."""
+        n = int(state["n"])
+        pts = np.asarray(state["points"], float)
+        level = Level(n, n * dt, pts, geometry(topo, pts), np.asarray(state["rho_a"], float),
+                      np.asarray(state["rho_m"], float))
+        st = cls(topo=topo, level=level, model=model, dt=dt, flow=flow, **kw)
+        if "prev_va" in state:
+            st._history = (np.asarray(state["prev_va"]), np.asarray(state["prev_vm"]), np.asarray(state["prev_vra"]))
+        return st

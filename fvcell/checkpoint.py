@@ -1,0 +1,43 @@
+"""Checkpoints: the last good state of a run, enough to continue it (`fvcell run --resume DIR`).
+
+`checkpoint.npz` holds the stepper's `history_state()` (step n, vertices, ρaⁿ, ρmⁿ and the n−1
+history the 2-SBDF needs), the initial vertices, triangles and material δ, and the parameters and
+scene as JSON. The initial perturbation is a deterministic function of (seed, position) and the run
+draws no random numbers after t = 0, so the seed is the whole generator state. Written atomically
+(temporary file + rename), so a kill during a write leaves the previous checkpoint intact.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .parameters import Parameters
+
+NAME = "checkpoint.npz"
+
+
+def save(out: Path, stepper, setup) -> Path:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"scene": setup.scene.name, "parameters": setup.params.to_dict(), "seed": setup.params.initial.seed}
+    tmp = out / (NAME + ".tmp.npz")
+    np.savez(tmp, **stepper.history_state(), points0=setup.disk.points, triangles=setup.topo.triangles,
+             delta0=setup.delta0, boundary=setup.disk.boundary, ring=setup.disk.ring,
+             meta=np.array(json.dumps(meta)))
+    path = out / NAME
+    tmp.replace(path)
+    return path
+
+
+def load(folder: Path) -> tuple[dict, dict]:
+    """(state arrays, meta) from a run folder; a clear error if there is no checkpoint."""
+    path = Path(folder) / NAME
+    if not path.exists():
+        raise FileNotFoundError(f"--resume {folder}: no {NAME} there (runs write one every checkpoint_every steps)")
+    with np.load(path) as z:
+        data = {k: z[k] for k in z.files}
+    meta = json.loads(str(data.pop("meta")))
+    meta["params"] = Parameters.from_dict(meta["parameters"])
+    return data, meta

@@ -1,0 +1,237 @@
+"""Nothing lost, clear errors: bad input refused before work, failures mid-run, checkpoint and resume."""
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import meshio
+import numpy as np
+import pytest
+
+import fvcell
+from fvcell import force_balance, transport
+from fvcell.checkpoint import load
+from fvcell.mesh import disk_mesh
+
+EXE = [sys.executable, "-m", "fvcell"]
+
+
+@pytest.mark.parametrize("overrides, message", [
+    ({"d": 0}, "parameter 'd' = 0.0 is out of range: allowed d > 0"),
+    ({"d": -1}, "parameter 'd' = -1.0 is out of range: allowed d > 0"),
+    ({"e": -500}, "parameter 'e' = -500.0 is out of range: allowed e >= 0"),
+    ({"k3": -1}, "parameter 'k3' = -1.0 is out of range: allowed k3 >= 0"),
+    ({"a": -2}, "parameter 'a' = -2.0 is out of range: allowed a >= 0"),
+    ({"eta1": -0.02}, "parameter 'eta1' = -0.02 is out of range: allowed eta1 >= 0"),
+    ({"xi": -1}, "parameter 'xi' = -1.0 is out of range: allowed xi >= 0"),
+    ({"rho_tot": 0}, "parameter 'rho_tot' = 0.0 is out of range: allowed rho_tot > 0"),
+    ({"l": 1.2}, "parameter 'l' = 1.2 is out of range: allowed 0 < l < 1"),
+    ({"dt": 0}, "parameter 'dt' = 0.0 is out of range: allowed dt > 0"),
+    ({"dt": -1e-3}, "parameter 'dt' = -0.001 is out of range: allowed dt > 0"),
+    ({"t_end": 1e-4}, "parameter 't_end' = 0.0001 is out of range: allowed t_end >= dt = 0.001"),
+    ({"t_end": 0.0105}, "is not a whole number of steps of dt = 0.001"),
+    ({"cells": 10}, "parameter 'cells' = 10 is out of range: allowed 200 <= cells <= 60000"),
+    ({"cells": 10**6}, "parameter 'cells' = 1000000 is out of range"),
+    ({"cells": 1000.5}, "parameter 'cells': 1000.5 is not an integer"),
+    ({"output_every": 0}, "parameter 'output_every' = 0 is out of range: allowed >= 1"),
+    ({"epsilon": 2}, "parameter 'epsilon' = 2.0 is out of range: allowed 0 <= epsilon < 1"),
+    ({"load": "weak"}, "parameter 'load' = 'weak' is not allowed: choose one of total-stress, paper-weak-form"),
+    ({"scheme": "rk4"}, "parameter 'scheme' = 'rk4' is not allowed: choose one of sbdf2"),
+    ({"rho_tot": "ten"}, "parameter 'rho_tot': 'ten' is not a number"),
+    ({"rho_tott": 5}, "unknown parameter 'rho_tott'; did you mean 'rho_tot'?"),
+    ({"eta_1": 5}, "unknown parameter 'eta_1'; did you mean 'eta1' or 'eta2'?"),
+])
+def test_bad_parameters_are_refused_before_any_work(tmp_path, overrides, message):
+    out = tmp_path / "run"
+    with pytest.raises((ValueError, KeyError)) as err:
+        fvcell.run("paper-uniform", out=out, **overrides)
+    assert message in str(err.value)
+    assert not out.exists()
+
+
+def test_unknown_scene_suggests_the_closest():
+    with pytest.raises(KeyError, match="unknown scene 'paper-polar'; did you mean 'paper-polarized'"):
+        fvcell.run("paper-polar")
+
+
+def test_cli_reports_bad_input_with_exit_code_2(tmp_path):
+    r = subprocess.run(EXE + ["run", "--dt", "-1", "--out", str(tmp_path / "x")], capture_output=True, text=True)
+    assert r.returncode == 2 and "parameter 'dt' = -1.0 is out of range: allowed dt > 0" in r.stderr
+    r = subprocess.run(EXE + ["run", "--set", "rho_tot"], capture_output=True, text=True)
+    assert r.returncode != 0 and "--set expects NAME=VALUE" in r.stderr
+    r = subprocess.run(EXE + ["run", "--resume", str(tmp_path / "nothing")], capture_output=True, text=True)
+    assert r.returncode == 2 and "no checkpoint.npz there" in r.stderr
+
+
+def _write(path, points, cells):
+    pts = np.column_stack([points, np.zeros(len(points))])
+    meshio.Mesh(pts, cells).write(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def disk():
+    return disk_mesh(300)
+
+
+def bad_meshes(disk, tmp):
+    p, t = disk.points, disk.triangles
+    flipped = t.copy()
+    flipped[:5] = flipped[:5, [0, 2, 1]]
+    hole = t[np.hypot(*p[t].mean(1).T) > 0.3]  # an annulus: two boundary loops
+    two = np.concatenate([p, p + [3.0, 0.0]])
+    nonmanifold = np.concatenate([t, t[:1] + 0, [[t[0, 0], t[0, 1], len(p)]]])
+    pn = np.concatenate([p, [[0.01, 0.02]]])
+    return {
+        "flipped": (_write(tmp / "flipped.vtu", p, [("triangle", flipped)]), "not consistently oriented"),
+        "annulus": (_write(tmp / "annulus.vtu", p, [("triangle", hole)]), "vertices belong to no triangle"),
+        "two disks": (_write(tmp / "two.vtu", two, [("triangle", np.concatenate([t, t + len(p)]))]), "not disk-like: 2 connected pieces"),
+        "non-manifold": (_write(tmp / "nm.vtu", pn, [("triangle", nonmanifold)]), "not a manifold"),
+        "quads only": (_write(tmp / "quad.vtu", p[:4], [("quad", np.array([[0, 1, 2, 3]]))]), "has no triangle cells"),
+    }
+
+
+def test_bad_mesh_files_are_refused_with_the_reason(tmp_path, disk):
+    for name, (path, message) in bad_meshes(disk, tmp_path).items():
+        with pytest.raises(ValueError) as err:
+            fvcell.run("paper-uniform", mesh=path, t_end=0.002, out=tmp_path / f"out-{name}")
+        assert message in str(err.value), (name, str(err.value))
+        assert not (tmp_path / f"out-{name}").exists()
+    # an annulus whose vertices are all used is still refused (two boundary loops)
+    p, t = disk.points, disk.triangles
+    hole = t[np.hypot(*p[t].mean(1).T) > 0.3]
+    used = np.unique(hole)
+    remap = -np.ones(len(p), int)
+    remap[used] = np.arange(len(used))
+    path = _write(tmp_path / "annulus2.vtu", p[used], [("triangle", remap[hole])])
+    with pytest.raises(ValueError, match="2 boundary loops"):
+        fvcell.run("paper-uniform", mesh=path, t_end=0.002)
+
+
+def test_a_good_mesh_file_runs(tmp_path, disk):
+    path = _write(tmp_path / "good.vtu", disk.points, [("triangle", disk.triangles[:, [0, 2, 1]])])  # all clockwise
+    r = fvcell.run("paper-uniform", mesh=path, t_end=0.003)
+    assert len(r.series["t"]) == 4 and r.series["area"][-1] > r.series["area"][0]
+
+
+# ------------------------------------------------------------------------------------------------
+# failures mid-run
+
+
+def _inject(monkeypatch, module, name, when, bad):
+    real = getattr(module, name)
+    calls = {"n": 0}
+
+    def wrapper(*a, **k):
+        calls["n"] += 1
+        v = real(*a, **k)
+        return bad(v) if calls["n"] >= when else v
+
+    monkeypatch.setattr(module, name, wrapper)
+
+
+def _nan(x):
+    y = x.copy()
+    y[3] = np.nan
+    return y
+
+
+def _negative(x):
+    y = x.copy()
+    y[5] = -1e-3
+    return y
+
+
+def _not_converged(v):
+    from dataclasses import replace
+
+    return replace(v, residual=1e-3)
+
+
+@pytest.mark.parametrize("case, module, name, when, bad, message", [
+    ("nan", transport, "solve", 2 * 6 - 1, _nan, "is not finite at step 6, t = 0.006"),
+    ("negative", transport, "solve", 2 * 4, _negative, "rho_a = -0.001 below -1e-08 in cell 5 at step 4, t = 0.004"),
+    ("solver", force_balance, "solve", 8, _not_converged,
+     "force-balance solve did not converge (relative residual 1.00e-03 > 1e-08) at step 7, t = 0.007"),
+])
+def test_mid_run_failure_stops_with_step_time_and_keeps_outputs(tmp_path, monkeypatch, case, module, name, when, bad,
+                                                                  message):
+    _inject(monkeypatch, module, name, when, bad)
+    out = tmp_path / case
+    with pytest.raises(fvcell.RunError) as err:
+        fvcell.run("paper-uniform", cells=300, t_end=0.02, out=out, checkpoint_every=100)
+    assert message in str(err.value), str(err.value)
+    assert str(out) in str(err.value)
+    rows = list(csv.DictReader(open(out / "series.csv")))
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "failed" and message in info["error"]
+    data, meta = load(out)
+    # the checkpoint is the last good level; its row is written unless its own flow failed
+    assert int(data["n"]) == info["steps_done"] and len(rows) - 1 in (int(data["n"]), int(data["n"]) - 1)
+    assert np.all(np.isfinite(data["rho_a"])) and data["rho_a"].min() > 0
+    assert (out / "curves.png").exists() and (out / "fields.png").exists()
+
+
+def test_tangled_mesh_stops_cleanly(tmp_path, monkeypatch):
+    real = force_balance.solve
+
+    def swirling(topo, geom, *a, **k):
+        from dataclasses import replace
+
+        v = real(topo, geom, *a, **k)
+        pts = np.zeros((topo.n_vertices, 2))
+        pts[geom.a], pts[geom.b] = geom.midpoints - 0.5 * geom.lengths[:, None] * geom.tangents, \
+            geom.midpoints + 0.5 * geom.lengths[:, None] * geom.tangents
+        r2 = np.sum(pts**2, 1)
+        return replace(v, vertex=400 * r2[:, None] * np.column_stack([-pts[:, 1], pts[:, 0]]))
+
+    monkeypatch.setattr(force_balance, "solve", swirling)
+    out = tmp_path / "tangle"
+    with pytest.raises(fvcell.RunError) as err:
+        fvcell.run("paper-uniform", cells=300, t_end=0.1, out=out)
+    msg = str(err.value)
+    assert "mesh inverted or degenerate cell" in msg or "mesh badly shaped cell" in msg, msg
+    n = int(load(out)[0]["n"])
+    assert f"at step {n + 1}, t = {(n + 1) * 1e-3:.6g}" in msg, msg
+    assert json.loads((out / "run.json").read_text())["status"] == "failed"
+
+
+# ------------------------------------------------------------------------------------------------
+# checkpoint, SIGKILL and resume
+
+
+def test_sigkill_then_resume_equals_uninterrupted_run(tmp_path):
+    args = ["run", "paper-polarized", "--cells", "300", "--t-end", "0.4", "--set", "checkpoint_every=25", "--quiet"]
+    ref = tmp_path / "ref"
+    subprocess.run(EXE + args + ["--out", str(ref)], check=True, capture_output=True)
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen(EXE + args + ["--out", str(cut)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if (cut / "series.csv").exists() and len((cut / "series.csv").read_text().splitlines()) > 160:
+            break
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    rows_at_kill = len((cut / "series.csv").read_text().splitlines()) - 1
+    assert 150 < rows_at_kill < 401, rows_at_kill  # it really was killed mid-way
+    assert json.loads((cut / "run.json").read_text())["status"] == "running"
+    r = subprocess.run(EXE + ["run", "--resume", str(cut), "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    a = np.loadtxt(ref / "series.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(cut / "series.csv", delimiter=",", skiprows=1)
+    assert a.shape == b.shape == (401, 13)
+    # physical columns relative to their size (centroid: to the radius, 1); the load's net force and
+    # torque are round-off (~1e-17) for total-stress, so they are compared absolutely
+    phys, load_cols = slice(0, 10), slice(10, 13)
+    scale = np.maximum(np.abs(a[:, phys]).max(0), 1.0)
+    diff = np.max(np.abs(a[:, phys] - b[:, phys]) / scale)
+    dload = np.max(np.abs(a[:, load_cols] - b[:, load_cols]))
+    print(f"\nkilled after {rows_at_kill} rows; resumed series vs uninterrupted: max rel diff {diff:.2e} "
+          f"(load columns abs {dload:.1e}), bitwise equal: {np.array_equal(a, b)}")
+    assert diff <= 1e-12 and dload <= 1e-14
+    info = json.loads((cut / "run.json").read_text())
+    assert info["status"] == "completed" and info["resumed"][0]["from_step"] % 25 == 0
