@@ -27,7 +27,7 @@ def _field(ax, points, tri, values, title, cmap="viridis"):
     plt.colorbar(pc, ax=ax, shrink=0.8).ax.tick_params(labelsize=7)
 
 
-def field_figure(result, path):
+def field_figure(result, path=None):
     times = sorted(result.snapshots)
     fig, axes = plt.subplots(3, len(times), figsize=(3.1 * len(times), 8.4), squeeze=False)
     for j, t in enumerate(times):
@@ -37,12 +37,10 @@ def field_figure(result, path):
         if speed is not None:
             _field(axes[2, j], pts, result.triangles, speed, f"speed |β|, t = {t:.3g}", cmap="plasma")
     fig.suptitle(f"{result.scene}: fields on the deformed mesh", fontsize=11)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def mesh_figure(result, path):
+def mesh_figure(result, path=None):
     times = sorted(result.snapshots)
     fig, axes = plt.subplots(1, 2, figsize=(9, 4.5))
     for ax, t in zip(axes, (times[0], times[-1])):
@@ -50,12 +48,10 @@ def mesh_figure(result, path):
         ax.triplot(pts[:, 0], pts[:, 1], result.triangles, lw=0.3, color="k")
         ax.set_aspect("equal")
         ax.set_title(f"mesh at t = {t:.3g}", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return _finish(fig, path)
 
 
-def curves_figure(result, path):
+def curves_figure(result, path=None):
     s = result.series
     fig, axes = plt.subplots(1, 4, figsize=(15, 3.4))
     m = s["myosin_mass"]
@@ -71,9 +67,17 @@ def curves_figure(result, path):
     axes[2].set_title(f"myosin drift ∫ρm/∫ρm(0) − 1 (max {np.max(np.abs(m / m[0] - 1)):.1e})", fontsize=10)
     fig.suptitle(f"{result.scene}: ρtot = {result.params.model.rho_tot:g}, load {result.params.model.load}",
                  fontsize=11)
+    return _finish(fig, path)
+
+
+def _finish(fig, path):
+    """Save and close when a path is given (files); otherwise return the figure (notebooks)."""
     fig.tight_layout()
+    if path is None:
+        return fig
     fig.savefig(path, dpi=110)
     plt.close(fig)
+    return path
 
 
 def all_figures(result, out):
