@@ -166,8 +166,9 @@ def interpolation(topo: Topology, points, centres) -> sp.csr_matrix:
     dx = centres[c] - points[v]
     w = 1.0 / np.sum(dx * dx, 1)
     basis = np.column_stack([np.ones(len(v)), dx])  # (K, 3)
-    N = np.zeros((topo.n_vertices, 3, 3))
-    np.add.at(N, v, w[:, None, None] * basis[:, :, None] * basis[:, None, :])
+    outer = (w[:, None, None] * basis[:, :, None] * basis[:, None, :]).reshape(len(v), 9)
+    N = np.stack([np.bincount(v, weights=outer[:, k], minlength=topo.n_vertices) for k in range(9)], 1)
+    N = N.reshape(topo.n_vertices, 3, 3)
     row0 = np.linalg.solve(N, np.broadcast_to(np.eye(3)[0], (topo.n_vertices, 3))[..., None])[..., 0]
     weights = w * np.sum(row0[v] * basis, 1)
     return sp.csr_matrix((weights, (v, c)), shape=(topo.n_vertices, topo.n_cells))
