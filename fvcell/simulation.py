@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from . import force_balance
-from .diagnostics import COLUMNS, integrals
+from .diagnostics import integrals
 from .geometry import Topology
 from .mesh import DiskMesh, disk_mesh, shape_quality
 from .parameters import Parameters

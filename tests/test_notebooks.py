@@ -1,5 +1,4 @@
 """Every notebook runs top to bottom at the small size (a failing cell fails the test)."""
-import os
 import time
 from pathlib import Path
 
