@@ -2,32 +2,94 @@
 
 A multistep IMEX step for d/dt(V ρ) = K ρ + V R (eqs 3.36–3.40) is
 
-    (c[0] V^{n+1} ρ^{n+1} + c[1] V^n ρ^n + c[2] V^{n-1} ρ^{n-1}) / τ = K^{n+1} ρ^{n+1}
-                                                    + r[0] V^n R^n + r[1] V^{n-1} R^{n-1}
+    (c[0] V^{n+1} ρ^{n+1} + c[1] V^n ρ^n + c[2] V^{n-1} ρ^{n-1}) / τ = K^{n+1} ρ^{n+1} + V^{n+1} L ρ^{n+1}
+                                                    + r[0] Q^n + r[1] Q^{n-1}
 
-with diffusion implicit on the new mesh and the reaction extrapolated. `be` is eq 3.39–3.40 (the
-first step), `sbdf2` is eq 3.38a–b (2-SBDF: 3/2, −2, 1/2 and 2Rⁿ − Rⁿ⁻¹).
+with diffusion implicit on the new mesh, `Q` the explicitly treated reaction mass that the stepper
+keeps for one level (`history`), and `L` the implicitly treated part of the actin reaction, which
+depends on `implicit`:
+
+- "none" (`be`, `sbdf2`: eqs 3.38–3.40, the paper's): L = 0, Q = V R, R = g(ρa) ρcyt − e ρa with
+  g(ρ) = k3 ρ²/(1+ρ²) + k4. `be` is the first step (3.39–3.40), `sbdf2` is 2-SBDF (3/2, −2, 1/2 and
+  2Rⁿ − Rⁿ⁻¹). The uniform actin mode has rate λ ≈ −390 (ρtot = 10) to −777 (ρtot = 16) and 2-SBDF
+  with that rate explicit is stable only for τλ ∈ (−4/3, 0) (model notes, D7).
+- "decay" (`be-decay`, `sbdf2-decay`): L ρ = −e ρ (rate −500) implicit, Q = V g(ρa) ρcyt explicit.
+- "decay+nonlocal" (`be-stiff`, `sbdf2-stiff`): also the G-actin coupling implicit,
+
+      L ρ = −e ρ + g* ρcyt(ρ),   ρcyt(ρ) = (ρtot − Σ_j V_j^{n+1} ρ_j) / |Ω^{n+1}|,
+
+  with the coefficient g* = g(x[0] ρaⁿ + x[1] ρaⁿ⁻¹) extrapolated to t^{n+1} (2ρⁿ − ρⁿ⁻¹: an
+  O(τ²) error, so the scheme stays second order; g of any real number lies in [k4, k3 + k4]).
+  Nothing is left explicit (r = 0) and the stepper keeps Q = ρa itself for the extrapolation.
+  The coupling is rank one (it acts only through ∫ρa), so the matrix is sparse + u wᵀ and
+  `fvcell.transport.solve_actin` solves it by Sherman–Morrison around the sparse solve. The only
+  explicit pieces left are the g'(ρ) ρcyt part (through g*, a growth rate, not a decay) and the
+  mesh motion / myosin coefficient, as in the paper.
+
+Myosin is the same in every scheme (c only, no reaction). Every scheme starts with its `start`
+scheme, backward Euler in the same split.
 
 >>> SCHEMES["sbdf2"].c, SCHEMES["sbdf2"].r
 ((1.5, -2.0, 0.5), (2.0, -1.0))
 >>> sum(SCHEMES["sbdf2"].c)   # consistency: a constant history is stationary
 0.0
+>>> [SCHEMES[n].start for n in ("sbdf2", "sbdf2-decay", "sbdf2-stiff")]
+['be', 'be-decay', 'be-stiff']
+>>> SCHEMES["sbdf2-stiff"].r, SCHEMES["sbdf2-stiff"].x
+((0.0, 0.0), (2.0, -1.0))
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from .kinetics import reaction, rho_cyt
+
+IMPLICIT = ("none", "decay", "decay+nonlocal")
+
+
+def feedback(rho_a, model):
+    """g(ρa) = k3 ρa²/(1 + ρa²) + k4, the polymerisation rate per unit G-actin (eq 3.1b)."""
+    rho_a = np.asarray(rho_a, float)
+    return model.k3 * rho_a**2 / (1 + rho_a**2) + model.k4
+
 
 @dataclass(frozen=True)
 class Scheme:
-    """Coefficients c (new, n, n−1) of the mass history and r (n, n−1) of the reaction."""
+    """Coefficients c (new, n, n−1) of the mass history and r (n, n−1) of the explicit reaction;
+    `implicit`: which part of the actin reaction is implicit; x (n, n−1): the extrapolation of ρa
+    to t^{n+1} that freezes the implicit coefficient g*; `start`: the first-step scheme."""
 
     name: str
     c: tuple
     r: tuple
     levels: int  # how many past levels it needs
+    implicit: str = "none"
+    x: tuple = (1.0, 0.0)
+    start: str = "be"
+
+    def history(self, volumes, rho_a, model) -> np.ndarray:
+        """Q at one level (what the stepper keeps of the actin reaction for the next step):
+        V R ("none"), V g ρcyt ("decay"), ρa ("decay+nonlocal")."""
+        V = np.asarray(volumes, float)
+        rc = rho_cyt(V @ rho_a, V.sum(), model.rho_tot)
+        if self.implicit == "none":
+            return V * reaction(rho_a, rc, model)
+        if self.implicit == "decay":
+            return V * feedback(rho_a, model) * rc
+        return np.array(rho_a, float)
 
 
 BE = Scheme("be", (1.0, -1.0, 0.0), (1.0, 0.0), 1)
 SBDF2 = Scheme("sbdf2", (1.5, -2.0, 0.5), (2.0, -1.0), 2)
-SCHEMES = {s.name: s for s in (BE, SBDF2)}
+BE_DECAY = Scheme("be-decay", (1.0, -1.0, 0.0), (1.0, 0.0), 1, "decay", (1.0, 0.0), "be-decay")
+SBDF2_DECAY = Scheme("sbdf2-decay", (1.5, -2.0, 0.5), (2.0, -1.0), 2, "decay", (2.0, -1.0), "be-decay")
+BE_STIFF = Scheme("be-stiff", (1.0, -1.0, 0.0), (0.0, 0.0), 1, "decay+nonlocal", (1.0, 0.0), "be-stiff")
+SBDF2_STIFF = Scheme("sbdf2-stiff", (1.5, -2.0, 0.5), (0.0, 0.0), 2, "decay+nonlocal", (2.0, -1.0), "be-stiff")
+SCHEMES = {s.name: s for s in (BE, SBDF2, BE_DECAY, SBDF2_DECAY, BE_STIFF, SBDF2_STIFF)}
+
+
+def first_step(name: str) -> Scheme:
+    """The scheme of step 1 for the scheme called `name` (backward Euler in the same split)."""
+    return SCHEMES[SCHEMES[name].start]

@@ -19,7 +19,7 @@ from . import transport
 from .geometry import Geometry, Topology, geometry
 from .kinetics import myosin_diffusivity, reaction, rho_cyt
 from .motion import advance, check_mesh, vertex_velocity
-from .schemes import BE, SCHEMES
+from .schemes import BE, SCHEMES, first_step
 
 
 @dataclass(frozen=True)
@@ -117,9 +117,9 @@ class Stepper:
             check_mesh(pts, self.topo.triangles, min_quality=self.min_quality, where=where)
             g = geometry(self.topo, pts)
             t0 = self._tick("geometry", t0)
-            scheme = BE if (self._history is None or self.scheme == "be") else SCHEMES[self.scheme]
+            scheme = first_step(self.scheme) if self._history is None else SCHEMES[self.scheme]
             V = lev.geom.volumes
-            Ra = self.reaction_mass(lev)
+            Ra = scheme.history(V, lev.rho_a, m)  # what the scheme keeps of the actin reaction (V R for sbdf2)
             hist = self._history or (None, None, None)
             ba = transport.rhs(scheme, dt, (V * lev.rho_a, hist[0]), (Ra, hist[2]))
             bm = transport.rhs(scheme, dt, (V * lev.rho_m, hist[1]), (np.zeros_like(V), None))
@@ -128,10 +128,12 @@ class Stepper:
             if self.assembly == "fipy":
                 mesh = self._moved_fvmesh(pts)
                 rho_m = transport.solve_fipy(mesh, self.topo, scheme, dt, g, gam_m, bm)[0]
+                if scheme.implicit != "none":
+                    raise ValueError(f"scheme {self.scheme!r} has no FiPy-terms assembly; use assembly='fast'")
                 rho_a = transport.solve_fipy(mesh, self.topo, scheme, dt, g, gam_a, ba)[0]
             else:
                 rho_m = transport.solve(scheme, dt, g, gam_m, bm)
-                rho_a = transport.solve(scheme, dt, g, gam_a, ba)
+                rho_a = transport.solve_actin(scheme, dt, g, gam_a, ba, (Ra, hist[2]), m)
             self._tick("transport", t0)
             for name, rho in (("rho_a", rho_a), ("rho_m", rho_m)):
                 if not np.all(np.isfinite(rho)):

@@ -107,3 +107,52 @@ def solve_fipy(mesh, topo: Topology, scheme, dt, g: Geometry, gamma_face, b, *, 
         if np.max(np.abs(u.value - old)) <= tol * max(1.0, np.max(np.abs(u.value))):
             return np.array(u.value), sweep
     raise SolveError(f"FiPy sweeps did not converge in {max_sweeps} sweeps")
+
+
+# --- stiff actin reaction (schemes with `implicit` != "none", fvcell.schemes) -------------------
+
+def _solve_operator(A, b, rtol, what):
+    """Jacobi-BiCGSTAB on the sparse A with the same LU fallback as `solve`."""
+    dinv = 1.0 / A.diagonal()
+    M = LinearOperator(A.shape, matvec=lambda v: dinv * v, dtype=float)
+    x, info = bicgstab(A, b, x0=dinv * b, rtol=rtol, atol=0.0, M=M, maxiter=500)
+    if info != 0 or not np.all(np.isfinite(x)):
+        try:
+            x = splu(A.tocsc(), permc_spec="COLAMD").solve(b)
+        except RuntimeError as err:
+            raise SolveError(f"{what} solve failed (BiCGSTAB info {info}, then LU: {err})") from err
+    if not np.all(np.isfinite(x)):
+        raise SolveError(f"{what} solve returned non-finite values")
+    return x
+
+
+def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=1e-14) -> np.ndarray:
+    """ρa^{n+1} for the scheme's split of the actin reaction (`fvcell.schemes`).
+
+    implicit "none": `solve` unchanged. "decay": (c0 V/τ + e V − K) ρ = b. "decay+nonlocal":
+
+        (c0 V/τ + e V − K + u wᵀ) ρ = b + ρtot u,   u = V g*/|Ω|,  w = V   (all on the new mesh),
+
+    the rank-one term being V g* ρcyt(ρ) with ρcyt = (ρtot − wᵀρ)/|Ω| moved to the left. With
+    A0 = c0 V/τ + e V − K (sparse, the same pattern as `solve`), Sherman–Morrison gives
+    ρ = y − z (wᵀy)/(1 + wᵀz), A0 y = b + ρtot u, A0 z = u: two Jacobi-BiCGSTAB solves with one
+    matrix. 1 + wᵀz ≥ 1 since A0⁻¹ is positive on positive vectors here (an M-matrix-like mass-
+    dominated operator) and u > 0 (g* ≥ k4), so the update never breaks down.
+    `history` = (Qⁿ, Qⁿ⁻¹) as kept by the stepper; for "decay+nonlocal" Q = ρa, and
+    g* = g(x0 ρaⁿ + x1 ρaⁿ⁻¹).
+    """
+    if scheme.implicit == "none":
+        return solve(scheme, dt, g, gamma_face, b, rtol=rtol)
+    from .schemes import feedback
+
+    V = g.volumes
+    A0 = (sp.diags(scheme.c[0] * V / dt + model.e * V) - diffusion_matrix(g, gamma_face)).tocsr()
+    if scheme.implicit == "decay":
+        return _solve_operator(A0, b, rtol, "actin (implicit decay)")
+    if scheme.implicit != "decay+nonlocal":
+        raise ValueError(f"scheme {scheme.name!r}: unknown implicit split {scheme.implicit!r}")
+    rho_star = sum(x * q for x, q in zip(scheme.x, history) if x and q is not None)
+    u = V * feedback(rho_star, model) / V.sum()
+    y = _solve_operator(A0, b + model.rho_tot * u, rtol, "actin (implicit reaction)")
+    z = _solve_operator(A0, u, rtol, "actin (Sherman-Morrison)")
+    return y - z * ((V @ y) / (1.0 + V @ z))
