@@ -1,0 +1,90 @@
+"""The work-precision study's machinery (small and fast): the ladder, Richardson reference, errors,
+outputs, single-threaded local workers, and the same study on a Dask cluster when `distributed` is
+installed (optional extra `fvcell[dask]`)."""
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from validation import work_precision as wp
+
+TINY = dict(cells=[300, 450, 650], dts=[2e-3], methods=["fvcell", "fem"], repeats=2, repeat_budget=5.0,
+            windows={"paper-uniform": 0.04})
+
+
+def test_ladder_rules():
+    c = wp.cases()
+    keys = {(k["scene"], k["method"], k["cells"], k["dt"]) for k in c}
+    # coarse meshes: every dt of the ladder; fine meshes only dt >= REF_DT, the stiff scheme its large steps
+    assert ("paper-uniform", "fvcell", 500, 2.5e-4) in keys
+    assert ("paper-uniform", "fvcell", 20000, 2.5e-4) not in keys
+    assert ("paper-uniform", "fem", 20000, wp.REF_DT) in keys
+    assert ("paper-uniform", "fvcell-stiff", 20000, 2e-2) in keys
+    assert all(abs(k["t_end"] / k["dt"] - round(k["t_end"] / k["dt"])) < 1e-9 for k in c)
+    assert all(abs(wp.GRID / k["dt"] - round(wp.GRID / k["dt"])) < 1e-9 for k in c)  # error grid = steps
+    assert {k["cells"] for k in c} == set(wp.CELLS)
+    full = wp.cases(full=True)
+    assert len(full) > len(c)
+
+
+def test_richardson_recovers_a_synthetic_limit():
+    t = np.linspace(0, 1, 11)
+    limit = 3.0 + 0.1 * t
+    ns = [2000, 5000, 12000]
+    curves = [limit + (1 + t) * n ** -1.0 for n in ns]
+    q, s = wp._richardson(ns, curves)
+    assert abs(s - 1.0) < 1e-6
+    assert np.max(np.abs(q - limit)) < 1e-10
+
+
+def test_pareto_and_cheapest():
+    rows = [dict(status="ok", wall_time=w, area_error=e) for w, e in [(1, 1e-2), (2, 5e-3), (3, 8e-3), (4, 1e-4)]]
+    rows.append(dict(status="failed", wall_time=0.1, area_error=math.nan))
+    assert [r["wall_time"] for r in wp.pareto(rows, "area")] == [1, 2, 4]
+    assert wp.cheapest(rows, "area", 1e-3)["wall_time"] == 4
+    assert wp.cheapest(rows, "area", 1e-5) is None
+
+
+def test_tiny_study_on_local_single_thread_pool(tmp_path):
+    with wp.default_executor(2) as ex:
+        rows, refs = wp.study(["paper-uniform"], executor=ex, **TINY)
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
+    # the workers were spawned with one BLAS/OpenMP thread, before numpy was imported
+    assert {r["threads"] for r in rows} == {"1"}
+    assert not any(r["numpy_preloaded"] for r in rows)
+    assert all(1 <= r["repeats"] <= 2 and r["wall_time"] > 0 for r in rows)
+    ref = refs["paper-uniform"]
+    assert set(ref["methods"]) == {"fvcell", "fem"}
+    assert all(r["area_error"] < 2e-2 and r["actin_mass_error"] < 5e-2 for r in rows)
+    # errors shrink with the mesh for each method
+    for m in ("fvcell", "fem"):
+        e = [r["area_error"] for r in sorted(rows, key=lambda r: r["cells"]) if r["method"] == m]
+        assert e[0] > e[-1]
+    path = wp.report(rows, tmp_path, "python -m validation work-precision (test)", refs)
+    assert path.exists() and (tmp_path / "work-precision.png").stat().st_size < 200_000
+    with open(tmp_path / "work-precision.csv") as f:
+        got = list(csv.DictReader(f))
+    assert len(got) == 6 and set(wp.CSV_COLUMNS) == set(got[0])
+    text = path.read_text()
+    assert "## Finding" in text and "Richardson" in text
+
+
+def test_a_failed_run_is_a_row_not_a_crash():
+    row = wp.run_case(dict(scene="paper-polarized", method="fvcell", cells=300, dt=4e-3, t_end=0.02, repeats=1,
+                           repeat_budget=1.0))
+    assert row["status"] == "failed" and "step" in row["message"] and "t =" in row["message"]
+
+
+def test_same_study_on_a_dask_cluster():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+            distributed.Client(cl) as client:
+        rows, refs = wp.study(["paper-uniform"], executor=client.get_executor(), **TINY)
+    assert len(rows) == 6 and all(r["status"] == "ok" for r in rows)
+    assert {r["threads"] for r in rows} == {"1"}
+    with wp.default_executor(2) as ex:
+        local, _ = wp.study(["paper-uniform"], executor=ex, **TINY)
+    for a, b in zip(rows, local):  # the same numbers whatever ran them
+        assert (a["method"], a["cells"]) == (b["method"], b["cells"])
+        assert a["area_T"] == pytest.approx(b["area_T"], rel=1e-12)

@@ -1,0 +1,545 @@
+"""Work-precision study: error of the area and actin-mass curves against wall time, fvcell and the FEM reference.
+
+    python -m validation work-precision [SCENE ...] [--cells 500 1000 ...] [--dt 4e-3 ...] [--full]
+                                        [--repeats 3] [--repeat-budget 60] [--workers 2] [--quick] [--out DIR]
+
+Runs (`cases`): for each scene (default paper-uniform on [0, 1], paper-polarized on [0, 0.5]) and each
+method — `fvcell` (the paper's 2-SBDF, `sbdf2`), `fvcell-stiff` (`sbdf2-stiff`: decay and G-actin
+coupling implicit) and `fem` (validation.reference, P1 evolving FEM, the paper's 2-SBDF) — a ladder of
+mesh sizes (target 500 … 20 000 cells) and time steps (4e-3 … 2.5e-4). `fvcell-stiff` also takes the
+steps only it can take (2e-2, 1e-2, 5e-3) and none below 1e-3 (there it is sbdf2's twin). Without
+--full, meshes of 5 000 cells and more are run only at dt ≥ 2e-3 (`fvcell-stiff`: 2e-2, 1e-2, 4e-3):
+the full dt sweeps on the coarser meshes show that the time-step error of the area is far below the
+spatial error there (the report prints the measured size), so a smaller step on a fine mesh only
+costs more. A run that stops (StepFailure / RuntimeError: e.g. sbdf2 beyond its stability limit) is
+a row with status "failed" and its message; it is left out of the figure.
+
+Cost: wall time of the time loop (mesh generation excluded, the same for both methods), the fastest of
+up to `repeats` repeats, repeating only while the case's total time stays under `repeat_budget`
+seconds (so the many cheap runs get the full number of repeats and the 20 000-cell runs one or two;
+the CSV says how many). One thread: the worker processes get OMP_NUM_THREADS=1 (and the OpenBLAS, MKL,
+vecLib, numexpr equivalents) before numpy is imported (spawned processes, environment set in the
+parent for the executor's lifetime and again by the worker initializer); each row records the
+setting it saw. This matters: multithreaded OpenBLAS level-1 calls on a busy 2-core machine made
+fvcell's BiCGSTAB transport solve 40× slower at 20 000 cells (3 s a step instead of 0.09 s).
+
+Error: on the times t = 0.02 k of the window (steps of every run), max_t |q(t) − q_ref(t)| / |q_ref(t)|
+for q = area and actin mass. Reference: Richardson extrapolation in the mesh size of each method
+separately, from its three finest meshes at dt = 2e-3 (model q_N = q_∞ + C N^(−s), one s per
+quantity fitted to the max-norm differences), then the mean of the two extrapolations. The FV and FEM
+extrapolations are independent (no shared numerical code), so their gap δ (reported) bounds the
+reference's own error; errors below ~δ are not resolved. The finest run alone would not do: at
+20 000 cells the area is still ~5e-5 off, the size of the smallest errors of interest (1e-4). The
+time-step error at dt = 2e-3 is estimated from the coarse meshes' dt sweeps (|q(2e-3) − q(2.5e-4)|)
+and printed in the report.
+
+Executors: the runs are independent, so they go through a `concurrent.futures.Executor` — by
+default `default_executor()`, a local ProcessPoolExecutor with single-threaded workers. Any other
+Executor works, e.g. a Dask cluster (`pip install fvcell[dask]`, i.e. `distributed`):
+
+    from distributed import Client, LocalCluster
+    from validation import work_precision as wp
+    client = Client(LocalCluster(n_workers=2, threads_per_worker=1))   # or Client("tcp://scheduler:8786")
+    rows, refs = wp.study(["paper-uniform"], executor=client.get_executor())
+    wp.report(rows, "docs/performance", "python -m validation work-precision ...", refs)
+
+Dask's nanny sets OMP_NUM_THREADS / MKL_NUM_THREADS / OPENBLAS_NUM_THREADS = 1 in its worker processes
+before they start (config `distributed.nanny.pre-spawn-environ`), and each task calls `single_thread`
+too; the workers need fvcell and validation importable (the same checkout or `pip install`). There is
+no scheduler here: the executor's `submit` is all that is used, and results come back as plain dicts.
+"""
+from __future__ import annotations
+
+import math
+import os
+import shlex
+import sys
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+from .stability import THREAD_VARS, single_thread
+
+METHODS = ("fvcell", "fvcell-stiff", "fem")
+SCHEME_OF = {"fvcell": "sbdf2", "fvcell-stiff": "sbdf2-stiff", "fem": "sbdf2 (FEM)"}
+SCENES = {"paper-uniform": 1.0, "paper-polarized": 0.5}   # scene -> window end T (window [0, T])
+CELLS = (500, 1000, 2000, 5000, 10000, 20000)
+DTS = (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
+STIFF_EXTRA_DTS = (2e-2, 1e-2, 5e-3)
+STIFF_SMALL_DT = 1e-3       # fvcell-stiff: no steps below this (it matches sbdf2 there)
+FINE_FROM = 5000          # meshes from this size: dt >= REF_DT only (unless --full)
+STIFF_FINE_DTS = (2e-2, 1e-2, 4e-3)  # fvcell-stiff on those meshes (its large steps)
+REF_DT = 2e-3
+GRID = 0.02               # error-evaluation times t = GRID k
+LEVELS = (1e-2, 1e-3, 1e-4)
+QUANTITIES = ("area", "actin_mass")
+CSV_COLUMNS = ("scene", "method", "scheme", "target_cells", "cells", "dt", "t_end", "status", "repeats",
+               "wall_time", "wall_times", "area_error", "actin_mass_error", "area_T", "actin_mass_T",
+               "myosin_drift", "min_quality", "threads", "numpy_preloaded", "message")
+
+
+# --- executors ------------------------------------------------------------------------------
+
+_NUMPY_AT_START = None   # was numpy imported in this worker before it set the thread variables?
+
+
+def _init_worker():
+    """Worker initializer: note whether numpy is already imported, then set one thread."""
+    global _NUMPY_AT_START
+    _NUMPY_AT_START = "numpy" in sys.modules
+    single_thread()
+
+
+def _spawn_context():
+    import multiprocessing as mp
+
+    return mp.get_context("spawn")
+
+
+class SingleThreadPool:
+    """A local ProcessPoolExecutor (spawned workers) whose workers run one BLAS/OpenMP thread.
+
+    The thread variables are set in this process's environment while the pool lives (workers are
+    spawned on demand and inherit it before importing numpy) and restored on shutdown."""
+
+    def __new__(cls, workers=None):
+        from concurrent.futures import ProcessPoolExecutor
+
+        class _Pool(ProcessPoolExecutor):
+            def shutdown(self, *a, **k):
+                try:
+                    super().shutdown(*a, **k)
+                finally:
+                    for v, old in self._saved_env.items():
+                        if old is None:
+                            os.environ.pop(v, None)
+                        else:
+                            os.environ[v] = old
+
+        saved = {v: os.environ.get(v) for v in THREAD_VARS}
+        single_thread()
+        pool = _Pool(max_workers=workers or os.cpu_count() or 1, mp_context=_spawn_context(),
+                     initializer=_init_worker)
+        pool._saved_env = saved
+        return pool
+
+
+def default_executor(workers=None):
+    """The default Executor: `SingleThreadPool(workers)` (workers default: the CPU count)."""
+    return SingleThreadPool(workers)
+
+
+@contextmanager
+def executor_or_default(executor=None):
+    """Yield `executor`, or a default pool that is shut down afterwards."""
+    if executor is not None:
+        yield executor
+        return
+    ex = default_executor()
+    try:
+        yield ex
+    finally:
+        ex.shutdown()
+
+
+# --- the runs -------------------------------------------------------------------------------
+
+def cases(scenes=None, cells=CELLS, dts=DTS, *, full=False, methods=METHODS, repeats=3, repeat_budget=60.0,
+          windows=None) -> list:
+    """The list of runs (dicts). `scenes` default: SCENES; windows: scene -> T."""
+    scenes = list(scenes or SCENES)
+    windows = {**SCENES, **(windows or {})}
+    out = []
+    for sc in scenes:
+        T = windows.get(sc, 1.0)
+        for m in methods:
+            m_dts = set(dts)
+            if m == "fvcell-stiff":
+                m_dts = {d for d in m_dts | set(STIFF_EXTRA_DTS) if d >= STIFF_SMALL_DT - 1e-15}
+            m_dts = sorted(m_dts, reverse=True)
+            for c in cells:
+                for dt in m_dts:
+                    if not full and c >= FINE_FROM and (dt < REF_DT - 1e-15 if m != "fvcell-stiff"
+                                                        else dt not in STIFF_FINE_DTS):
+                        continue
+                    if abs(T / dt - round(T / dt)) > 1e-9:
+                        continue
+                    out.append(dict(scene=sc, method=m, cells=int(c), dt=float(dt), t_end=float(T), repeats=repeats,
+                                    repeat_budget=repeat_budget))
+    # the most expensive first, so that the pool is not left with one long run at the end
+    out.sort(key=lambda k: -k["cells"] * k["t_end"] / k["dt"] * (0.5 if k["method"] == "fem" else 1.0))
+    return out
+
+
+def _grid(t_end):
+    n = round(t_end / GRID)
+    return [GRID * k for k in range(n + 1)]
+
+
+def run_case(case: dict) -> dict:
+    """Worker: one run (repeated), returning a plain dict (CSV row + the curves on the error grid)."""
+    global _NUMPY_AT_START
+    if _NUMPY_AT_START is None:  # no initializer ran (e.g. a Dask worker): the first task checks
+        _NUMPY_AT_START = "numpy" in sys.modules
+    preloaded = _NUMPY_AT_START
+    single_thread()
+    import numpy as np
+
+    method, dt, T = case["method"], case["dt"], case["t_end"]
+    row = dict(scene=case["scene"], method=method, scheme=SCHEME_OF[method], target_cells=case["cells"], dt=dt,
+               t_end=T, status="ok", message="", threads=os.environ.get("OMP_NUM_THREADS", ""),
+               numpy_preloaded=preloaded)
+    walls, series, cells = [], None, None
+    t_spent = time.perf_counter()
+    for rep in range(max(1, case["repeats"])):
+        try:
+            if method == "fem":
+                from fvcell.parameters import Parameters
+                from validation.reference import run as fem_run
+
+                p = Parameters().with_overrides(dict(cells=case["cells"], dt=dt, t_end=T))
+                r = fem_run(case["scene"], p)
+                s, w, cells = r.series, r.wall_time, r.n_cells
+            else:
+                import fvcell
+
+                r = fvcell.run(case["scene"], cells=case["cells"], dt=dt, t_end=T, scheme=SCHEME_OF[method],
+                               figures=False)
+                s, w, cells = r.series, r.wall_time, len(r.triangles)
+        except (RuntimeError, FloatingPointError) as err:  # fvcell.RunError, reference RuntimeError
+            row.update(status="failed", message=str(err).replace("\n", " "), wall_time=time.perf_counter() - t_spent)
+            row.update(repeats=rep + 1, wall_times="", cells=cells or "", curves=None)
+            return row
+        walls.append(w)
+        series = s
+        if time.perf_counter() - t_spent + w > case["repeat_budget"]:
+            break
+    t = np.asarray(series["t"])
+    idx = np.rint(np.asarray(_grid(T)) / dt).astype(int)
+    if not np.allclose(t[idx], _grid(T), atol=1e-9):
+        raise RuntimeError("series not recorded on the error grid")
+    curves = {q: [float(v) for v in np.asarray(series[q])[idx]] for q in QUANTITIES}
+    mm = np.asarray(series["myosin_mass"])
+    row.update(cells=int(cells), repeats=len(walls), wall_time=float(min(walls)),
+               wall_times=";".join(f"{w:.4g}" for w in walls), area_T=float(series["area"][-1]),
+               actin_mass_T=float(series["actin_mass"][-1]), myosin_drift=float(np.max(np.abs(mm / mm[0] - 1))),
+               min_quality=float(np.min(series["min_quality"])), curves=curves)
+    return row
+
+
+def study(scenes=None, *, executor=None, progress=None, **case_kw) -> list:
+    """Run every case through `executor` (default: a local single-thread process pool); returns
+    (rows, references) with the errors filled in (see `add_errors`)."""
+    todo = cases(scenes, **case_kw)
+    rows = []
+    with executor_or_default(executor) as ex:
+        futs = [ex.submit(run_case, c) for c in todo]
+        for i, f in enumerate(futs):
+            rows.append(f.result())
+            if progress:
+                progress(i + 1, len(futs), rows[-1])
+    return add_errors(rows)
+
+
+# --- the reference and the errors -----------------------------------------------------------
+
+def _richardson(ns, curves):
+    """q_∞(t) from three meshes (cell counts ns, ascending) by q_N = q_∞ + C N^−s; returns (q_∞, s)."""
+    import numpy as np
+
+    q1, q2, q3 = (np.asarray(c, float) for c in curves)
+    d12, d23 = np.max(np.abs(q2 - q1)), np.max(np.abs(q3 - q2))
+    n1, n2, n3 = ns
+
+    def ratio(s):
+        return (n1 ** -s - n2 ** -s) / (n2 ** -s - n3 ** -s)
+
+    target = d12 / d23 if d23 > 0 else math.inf
+    lo, hi = 0.25, 4.0
+    if not (ratio(lo) <= target <= ratio(hi)):
+        s = lo if target < ratio(lo) else hi          # outside the model's range: clip (reported)
+    else:
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if ratio(mid) < target else (lo, mid)
+        s = 0.5 * (lo + hi)
+    q_inf = q3 + (q3 - q2) * n3 ** -s / (n2 ** -s - n3 ** -s)
+    return q_inf, s
+
+
+def reference(rows, scene):
+    """The reference curves of `scene` and how they were made (dict)."""
+    import numpy as np
+
+    out = {"scene": scene, "per_method": {}}
+    ext = {}
+    for m in ("fvcell", "fem"):
+        cand = sorted([r for r in rows if r["scene"] == scene and r["method"] == m and r["status"] == "ok"
+                       and abs(r["dt"] - REF_DT) < 1e-15], key=lambda r: r["cells"])
+        if len(cand) < 3:
+            continue
+        c3 = cand[-3:]
+        info = {}
+        for q in QUANTITIES:
+            q_inf, s = _richardson([r["cells"] for r in c3], [r["curves"][q] for r in c3])
+            ext.setdefault(m, {})[q] = q_inf
+            finest = np.asarray(c3[-1]["curves"][q])
+            info[q] = dict(s=s, cells=[r["cells"] for r in c3],
+                           finest_vs_extrapolated=float(np.max(np.abs(finest / q_inf - 1))))
+        out["per_method"][m] = info
+    if not ext:
+        raise ValueError(f"{scene}: no method has three meshes at dt = {REF_DT:g}; cannot build the reference")
+    out["curves"] = {q: np.mean([ext[m][q] for m in ext], axis=0) for q in QUANTITIES}
+    out["methods"] = sorted(ext)
+    if len(ext) == 2:
+        out["delta"] = {q: float(np.max(np.abs(ext["fvcell"][q] / ext["fem"][q] - 1))) for q in QUANTITIES}
+    else:
+        out["delta"] = {q: math.nan for q in QUANTITIES}
+    return out
+
+
+def add_errors(rows):
+    """Fill area_error / actin_mass_error of each ok row from its scene's reference; returns
+    (rows sorted, {scene: reference or None})."""
+    import numpy as np
+
+    refs = {}
+    for sc in sorted({r["scene"] for r in rows}):
+        try:
+            refs[sc] = reference(rows, sc)
+        except ValueError:
+            refs[sc] = None
+    for r in rows:
+        ref = refs.get(r["scene"])
+        for q in QUANTITIES:
+            key = f"{q}_error"
+            if r["status"] != "ok" or ref is None or not r.get("curves"):
+                r[key] = math.nan
+                continue
+            y, yr = np.asarray(r["curves"][q])[1:], np.asarray(ref["curves"][q])[1:]
+            r[key] = float(np.max(np.abs(y / yr - 1)))
+    rows.sort(key=lambda r: (r["scene"], r["method"], r["target_cells"], -r["dt"]))
+    return rows, refs
+
+
+# --- outputs --------------------------------------------------------------------------------
+
+def write_csv(rows, path):
+    import csv
+
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=CSV_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{r[k]:.6g}" if isinstance(r.get(k), float) else r.get(k, "")) for k in CSV_COLUMNS})
+
+
+def pareto(rows, q):
+    """The ok rows on the lower-left front of (wall time, error of q), cheapest first."""
+    ok = sorted([r for r in rows if r["status"] == "ok" and math.isfinite(r[f"{q}_error"])],
+                key=lambda r: (r["wall_time"], r[f"{q}_error"]))
+    front, best = [], math.inf
+    for r in ok:
+        if r[f"{q}_error"] < best:
+            front.append(r)
+            best = r[f"{q}_error"]
+    return front
+
+
+def cheapest(rows, q, level):
+    """The cheapest ok row whose error of q is ≤ level, or None."""
+    ok = [r for r in rows if r["status"] == "ok" and r[f"{q}_error"] <= level]
+    return min(ok, key=lambda r: r["wall_time"]) if ok else None
+
+
+def figure(rows, refs, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    scenes = sorted({r["scene"] for r in rows})
+    fig, axes = plt.subplots(len(scenes), 2, figsize=(9.5, 3.6 * len(scenes)), dpi=80, squeeze=False)
+    style = {"fvcell": ("C0", "o"), "fvcell-stiff": ("C2", "^"), "fem": ("C3", "s")}
+    for i, sc in enumerate(scenes):
+        for j, q in enumerate(QUANTITIES):
+            ax = axes[i][j]
+            for m in METHODS:
+                rr = [r for r in rows if r["scene"] == sc and r["method"] == m]
+                ok = [r for r in rr if r["status"] == "ok" and r[f"{q}_error"] > 0]
+                if not ok:
+                    continue
+                col, mk = style[m]
+                ax.scatter([r["wall_time"] for r in ok], [r[f"{q}_error"] for r in ok], s=14, c=col, marker=mk,
+                           alpha=0.55, label=f"{m} ({SCHEME_OF[m]})")
+                fr = pareto(rr, q)
+                ax.plot([r["wall_time"] for r in fr], [r[f"{q}_error"] for r in fr], color=col, lw=1.2)
+            d = (refs.get(sc) or {}).get("delta", {}).get(q, math.nan)
+            if math.isfinite(d) and d > 0:
+                ax.axhline(d, color="grey", ls=":", lw=1, label="FV-FEM extrapolation gap")
+            for lev in LEVELS:
+                ax.axhline(lev, color="k", lw=0.4, alpha=0.4)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("wall time of the time loop [s], one thread, fastest repeat")
+            ax.set_ylabel(f"max rel. error of {q}")
+            ax.set_title(f"{sc}, window [0, {_window(rows, sc):g}]: {q}", fontsize=9)
+            ax.grid(True, which="both", alpha=0.25)
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _window(rows, sc):
+    return max(r["t_end"] for r in rows if r["scene"] == sc)
+
+
+def _f(x, spec=".2e"):
+    if x is None or x == "" or (isinstance(x, float) and not math.isfinite(x)):
+        return "—"
+    return format(x, spec)
+
+
+def findings(rows, refs) -> list:
+    """Plain statements: which method is cheaper at each error level, per scene and quantity."""
+    lines = []
+    for sc in sorted({r["scene"] for r in rows}):
+        for q in QUANTITIES:
+            rr = [r for r in rows if r["scene"] == sc]
+            parts = []
+            for lev in LEVELS:
+                best = {m: cheapest([r for r in rr if r["method"] == m], q, lev) for m in METHODS}
+                have = {m: b for m, b in best.items() if b is not None}
+                if not have:
+                    parts.append(f"at {lev:g}: no run reaches it")
+                    continue
+                win = min(have, key=lambda m: have[m]["wall_time"])
+                desc = ", ".join(f"{m} {_f(b['wall_time'], '.3g')} s ({b['cells']} cells, dt {b['dt']:g})"
+                                 if b else f"{m} does not reach it" for m, b in best.items())
+                parts.append(f"at {lev:g}: **{win}** cheapest — {desc}")
+            d = (refs.get(sc) or {}).get("delta", {}).get(q, math.nan)
+            lines.append(f"- {sc}, {q} (reference gap δ = {_f(d)}): " + "; ".join(parts) + ".")
+    return lines
+
+
+def time_error_estimate(rows, scene, method, q, dt=REF_DT):
+    """max over the meshes that have both of max_t |q(dt) / q(smallest dt) − 1| (same mesh), or nan."""
+    import numpy as np
+
+    best = math.nan
+    for c in sorted({r["target_cells"] for r in rows if r["scene"] == scene and r["method"] == method}):
+        rr = [r for r in rows if r["scene"] == scene and r["method"] == method and r["target_cells"] == c
+              and r["status"] == "ok"]
+        a = [r for r in rr if abs(r["dt"] - dt) < 1e-15]
+        fine = min(rr, key=lambda r: r["dt"]) if rr else None
+        if a and fine is not None and fine["dt"] < dt:
+            e = float(np.max(np.abs(np.asarray(a[0]["curves"][q]) / np.asarray(fine["curves"][q]) - 1)))
+            best = e if not math.isfinite(best) else max(best, e)
+    return best
+
+
+def report(rows, out, command, refs=None, load="") -> Path:
+    """Write work-precision.csv, work-precision.png, work-precision.md (and the curves as JSON) into `out`."""
+    import json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if refs is None:
+        rows, refs = add_errors(rows)
+    write_csv(rows, out / "work-precision.csv")
+    figure(rows, refs, out / "work-precision.png")
+    L = ["# Work precision: error against wall time, fvcell and the FEM reference", "",
+         f"Regenerate: `{command}`", ""]
+    if load:
+        L += [f"Machine while it ran: {load}", ""]
+    L += ["Error: max over t = 0.02 k in the window of |q − q_ref|/|q_ref|. Cost: wall time of the time loop, "
+          "fastest of the repeats, one BLAS thread per worker process. Files: `work-precision.csv` (every run), "
+          "`work-precision.png` (error against cost, lines = each method's Pareto front).", "",
+          "## Finding", ""]
+    L += findings(rows, refs)
+    L += ["", "## Reference", ""]
+    for sc, ref in refs.items():
+        if ref is None:
+            L.append(f"- {sc}: no reference (fewer than three meshes at dt = {REF_DT:g})")
+            continue
+        for m, info in ref["per_method"].items():
+            for q, d in info.items():
+                L.append(f"- {sc}, {m}, {q}: Richardson from cells {d['cells']} at dt {REF_DT:g}, fitted order "
+                         f"s = {d['s']:.2f} in 1/N (h order {2 * d['s']:.2f}); finest run vs its extrapolation "
+                         f"{_f(d['finest_vs_extrapolated'])}")
+        L.append(f"- {sc}: reference = mean of the {' and '.join(ref['methods'])} extrapolations; their gap δ: "
+                 + ", ".join(f"{q} {_f(v)}" for q, v in ref["delta"].items()))
+        L.append(f"- {sc}: time-step error at dt = {REF_DT:g} (against the smallest dt on the same mesh, max over "
+                 "the meshes with a dt sweep): " + ", ".join(
+                     f"{m} {q} {_f(time_error_estimate(rows, sc, m, q))}" for m in ("fvcell", "fem") for q in QUANTITIES))
+    L += ["", "## Every run", "", "| scene | method | cells | dt | status | wall [s] | repeats | area error | "
+          "actin-mass error | myosin drift |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        st = r["status"] if r["status"] == "ok" else f"failed: {r['message'][:90]}"
+        L.append(f"| {r['scene']} | {r['method']} | {r['cells']} | {r['dt']:g} | {st} | {_f(r['wall_time'], '.3g')} | "
+                 f"{r['repeats']} | {_f(r['area_error'])} | {_f(r['actin_mass_error'])} | {_f(r.get('myosin_drift'), '.1e')} |")
+    (out / "work-precision.md").write_text("\n".join(L) + "\n")
+    (out / "work-precision-curves.json").write_text(json.dumps(
+        dict(rows=[{k: v for k, v in r.items()} for r in rows],
+             references={sc: None if ref is None else {"curves": {q: list(map(float, v)) for q, v in ref["curves"].items()},
+                                                         "delta": ref["delta"], "per_method": ref["per_method"]}
+                         for sc, ref in refs.items()}), default=float))
+    return out / "work-precision.md"
+
+
+# --- command line (registered in validation/__main__.py) --------------------------------------
+
+def command_line(sub, argv):
+    args = [] if argv is None else [a for a in argv if a != sub]
+    return "python -m validation " + " ".join([sub] + [shlex.quote(a) for a in args])
+
+
+def load_string() -> str:
+    try:
+        l1, l5, l15 = os.getloadavg()
+        return f"load average {l1:.2f} / {l5:.2f} / {l15:.2f} (1/5/15 min) on {os.cpu_count()} cores at the start"
+    except OSError:
+        return ""
+
+
+def add_arguments(p):
+    p.add_argument("scenes", nargs="*", default=list(SCENES), help=f"scenes (default: {' '.join(SCENES)})")
+    p.add_argument("--cells", type=int, nargs="+", default=list(CELLS))
+    p.add_argument("--dt", type=float, nargs="+", default=list(DTS))
+    p.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    p.add_argument("--full", action="store_true", help=f"every dt on every mesh (default: meshes >= {FINE_FROM} cells "
+                                                       f"only at dt >= {REF_DT:g})")
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeat-budget", type=float, default=60.0, help="repeat a case only while its total time stays "
+                                                                     "below this many seconds (default 60)")
+    p.add_argument("--t-end", type=float, default=None, help="window end for every scene (default: 1 uniform, 0.5 polarized)")
+    p.add_argument("--workers", type=int, default=None, help="local worker processes (default: CPU count)")
+    p.add_argument("--quick", action="store_true", help="a small version: 300/600/1200 cells, dt 4e-3..1e-3, T = 0.1")
+    p.add_argument("--load-note", default="", help="free text on the machine load, copied into the report")
+    p.add_argument("--out", default="docs/performance")
+
+
+def main(args, argv=None) -> int:
+    cmd = command_line("work-precision", argv)
+    kw = dict(cells=args.cells, dts=args.dt, full=args.full, methods=args.methods, repeats=args.repeats,
+              repeat_budget=args.repeat_budget)
+    windows = {sc: args.t_end for sc in args.scenes} if args.t_end else None
+    if args.quick:
+        kw.update(cells=[300, 600, 1200], dts=[4e-3, 2e-3, 1e-3], repeats=2)
+        windows = {sc: 0.1 for sc in args.scenes}
+    load = load_string() + (f"; {args.load_note}" if args.load_note else "")
+    t0 = time.perf_counter()
+
+    def progress(i, n, r):
+        print(f"[{i}/{n}] {r['scene']} {r['method']} {r.get('cells')} cells dt {r['dt']:g}: {r['status']} "
+              f"{_f(r.get('wall_time'), '.3g')} s ({time.perf_counter() - t0:.0f} s elapsed)", flush=True)
+
+    ex = default_executor(args.workers)
+    try:
+        rows, refs = study(args.scenes, executor=ex, progress=progress, windows=windows, **kw)
+    finally:
+        ex.shutdown()
+    path = report(rows, args.out, cmd, refs, load + f"; study took {time.perf_counter() - t0:.0f} s")
+    print(path.read_text())
+    return 0
