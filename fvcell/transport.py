@@ -58,7 +58,7 @@ class SolveError(RuntimeError):
     """A linear solve failed or returned non-finite values."""
 
 
-def solve(scheme, dt, g: Geometry, gamma_face, b, *, rtol=1e-14) -> np.ndarray:
+def solve(scheme, dt, g: Geometry, gamma_face, b, *, rtol=1e-15) -> np.ndarray:
     """ρ^{n+1} from (c0 V^{n+1}/τ − K^{n+1}) ρ = b.
 
     The mass term dominates the diagonal at the paper's τ, so Jacobi-preconditioned BiCGSTAB
@@ -126,7 +126,7 @@ def _solve_operator(A, b, rtol, what):
     return x
 
 
-def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=1e-14) -> np.ndarray:
+def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=1e-15) -> np.ndarray:
     """ρa^{n+1} for the scheme's split of the actin reaction (`fvcell.schemes`).
 
     implicit "none": `solve` unchanged. "decay": (c0 V/τ + e V − K) ρ = b. "decay+nonlocal":
