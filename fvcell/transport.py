@@ -67,17 +67,7 @@ def solve(scheme, dt, g: Geometry, gamma_face, b, *, rtol=1e-15) -> np.ndarray:
     Column sums of K vanish, so the mass error is bounded by the residual sum (≈1e-16 relative).
     """
     A = (sp.diags(scheme.c[0] * g.volumes / dt) - diffusion_matrix(g, gamma_face)).tocsr()
-    dinv = 1.0 / A.diagonal()
-    M = LinearOperator(A.shape, matvec=lambda v: dinv * v, dtype=float)
-    x, info = bicgstab(A, b, x0=dinv * b, rtol=rtol, atol=0.0, M=M, maxiter=500)
-    if info != 0 or not np.all(np.isfinite(x)):
-        try:
-            x = splu(A.tocsc(), permc_spec="COLAMD").solve(b)
-        except RuntimeError as err:  # singular factor
-            raise SolveError(f"transport solve failed (BiCGSTAB info {info}, then LU: {err})") from err
-    if not np.all(np.isfinite(x)):
-        raise SolveError("transport solve returned non-finite values")
-    return x
+    return _solve_operator(A, b, rtol, "transport")
 
 
 def solve_fipy(mesh, topo: Topology, scheme, dt, g: Geometry, gamma_face, b, *, tol=1e-12, max_sweeps=200):
