@@ -7,21 +7,23 @@ Definition (what "stable at τ" means here; `assess` implements it). Run fvcell'
 at ~500 cells to T = 1 with time step τ = T/N (N whole). The run is *stable* when all of
 
   (a) it completes: no StepFailure (non-finite values, ρ < −1e-8, inverted / badly shaped cells);
-  (b) no period-2 oscillation of the actin mass M(tⁿ) that grows or is visible: with the period-2
-      amplitude p_n = |M_{n+2} − 3M_{n+1} + 3M_n − M_{n−1}| / 8 relative to mean |M| (exactly a for a
-      component a(−1)ⁿ; only τ³|M‴|/8 for a smooth curve), unstable if its max over the last
-      quarter of the window exceeds twice its max over the third quarter and 1e-9 (growing), or if
-      its max over the second half exceeds 1e-3 (large even if not growing);
+  (b) no visible period-2 oscillation of the actin mass M(tⁿ): the period-2 amplitude
+      p_n = |M_{n+2} − 3M_{n+1} + 3M_n − M_{n−1}| / 8 relative to mean |M| (exactly a for a
+      component a(−1)ⁿ; only τ³|M‴|/8 for a smooth curve) stays ≤ 1e-3 over the second half of the
+      window. (Whether it grows from the third to the last quarter is reported, not used: a sharp
+      physical event — the interior collapse to the low-actin state near t ≈ 6.4 at ρtot = 10 — gives
+      p ≈ 1e-4 on a smooth curve, so a growth test with a low floor misfires. The bound presumes no
+      such event in the second half of the window, true for paper-uniform on [0, 1].);
   (c) the area stays within 1e-2 (relative, max over [0, T]) of a fine-step run (sbdf2, τ = 2.5e-4,
       same mesh): a guard against smooth but wrong solutions.
 
 Why: 2-SBDF with an explicit decay rate λ loses stability when a root of
 (3/2)ζ² − 2ζ + 1/2 = τλ(2ζ − 1) crosses ζ = −1, at τλ = −4/3 (D7), so the instability is a
-period-2 mode that grows by a factor |ζ| > 1 per step; (b) tests for exactly that mode growing in the
-second half of the run, after the initial transient (which may excite it while the linearised rate
-passes through its most negative values) has had time to decay or grow. A mode that grows from the
-transient level usually drives ρa negative within a few dozen steps and (a) catches it; (b) catches
-the cases that stay positive. (c) is loose on purpose: stability, not accuracy, is measured here; the
+period-2 mode that grows by a factor |ζ| > 1 per step; (b) looks for exactly that mode in the second
+half of the run, after the initial transient (which excites it while the linearised rate passes
+through its most negative values) has had time to decay or grow: beyond the limit it grows from the
+transient's size, so by then it is far above 1e-3 (0.003–0.5 at the first unstable τ of the map) or
+has driven ρa negative, which (a) catches; (b) catches the runs that stay positive. (c) is loose on purpose: stability, not accuracy, is measured here; the
 accuracy (area error vs the fine run) is reported beside the limit.
 
 Search: τ ladder upwards from 1e-3 by factors of 2 to the first unstable τ (or `tau_max`), then
@@ -48,8 +50,6 @@ PREDICTED = {  # (scheme, rho_tot) -> (tau, reason)
 }
 FINE_DT = 2.5e-4
 OSC_BOUND = 1e-3          # period-2 amplitude bound (relative to the actin mass), criterion (b)
-GROWTH = 2.0              # growth factor from the 3rd to the 4th quarter that counts as growing, (b)
-FLOOR = 1e-9              # period-2 amplitudes below this are not counted as growing, (b)
 AREA_BOUND = 1e-2         # criterion (c)
 ACCURATE_BOUND = 1e-3     # the accuracy reported beside the limit
 THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
@@ -111,8 +111,6 @@ def assess(series, fine=None, *, error=None) -> dict:
         out["mass_error_late"] = curve_error(t, mass, fine["t"], fine["actin_mass"], TRANSIENT)
         out["area_error_T"] = abs(area[-1] / fine["area"][-1] - 1) if abs(t[-1] - fine["t"][-1]) < 1e-9 else math.nan
     reasons = []
-    if q4 > GROWTH * q3 and q4 > FLOOR:
-        reasons.append(f"(b) growing period-2 oscillation of actin_mass ({q3:.1e} -> {q4:.1e})")
     if osc > OSC_BOUND:
         reasons.append(f"(b) period-2 amplitude {osc:.1e} > {OSC_BOUND:g}")
     if fine is not None and not out["area_error"] <= AREA_BOUND:
@@ -248,8 +246,8 @@ def report(rows, acc, out: Path, command: str, load: str = "", settings: dict | 
              f"T = {settings.get('t_end', 1.0)}, total-stress load, fine reference sbdf2 at tau = {FINE_DT:g}. "
              + (f"Machine load while it ran: {load}." if load else ""), "",
              "*Stable* (validation/stability.py, `assess`): (a) the run completes (no StepFailure); (b) the period-2 "
-             f"amplitude of the actin mass (|third difference|/8) does not grow by more than {GROWTH:g}x from the third "
-             f"to the last quarter of the run (above {FLOOR:g}) and stays below {OSC_BOUND:g} in the second half; (c) area within {AREA_BOUND:g} (relative) of the fine run. Search: tau ladder by 2 "
+             f"amplitude of the actin mass (|third difference|/8, relative) stays below {OSC_BOUND:g} over the second half "
+             f"of the run; (c) area within {AREA_BOUND:g} (relative) of the fine run. Search: tau ladder by 2 "
              "from 1e-3, then bisection on the number of steps to a 3 % bracket.", "",
              "| rho_tot | scheme | largest stable tau | first unstable tau | D7 / issue prediction | area error at the limit | why the next tau fails |",
              "|---|---|---|---|---|---|---|"]
