@@ -61,7 +61,8 @@ from pathlib import Path
 from .stability import THREAD_VARS, single_thread
 
 METHODS = ("fvcell", "fvcell-stiff", "fem")
-SCHEME_OF = {"fvcell": "sbdf2", "fvcell-stiff": "sbdf2-stiff", "fem": "sbdf2 (FEM)"}
+SCHEME_OF = {"fvcell": "sbdf2", "fvcell-stiff": "sbdf2-stiff", "fem": "sbdf2"}
+LABEL = {"fvcell": "fvcell, sbdf2 (paper)", "fvcell-stiff": "fvcell, sbdf2-stiff", "fem": "P1-FEM reference, sbdf2"}
 SCENES = {"paper-uniform": 1.0, "paper-polarized": 0.5}   # scene -> window end T (window [0, T])
 CELLS = (500, 1000, 2000, 5000, 10000, 20000)
 DTS = (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
@@ -71,10 +72,12 @@ FINE_FROM = 5000          # meshes from this size: dt >= REF_DT only (unless --f
 STIFF_FINE_DTS = (2e-2, 1e-2, 4e-3)  # fvcell-stiff on those meshes (its large steps)
 REF_DT = 2e-3
 GRID = 0.02               # error-evaluation times t = GRID k
+LATE = 0.1                # the "late" errors leave out the initial actin transient (t < LATE)
 LEVELS = (1e-2, 1e-3, 1e-4)
 QUANTITIES = ("area", "actin_mass")
-CSV_COLUMNS = ("scene", "method", "scheme", "target_cells", "cells", "dt", "t_end", "status", "repeats",
-               "wall_time", "wall_times", "area_error", "actin_mass_error", "area_T", "actin_mass_T",
+CSV_COLUMNS = ("scene", "method", "scheme", "target_cells", "cells", "dt", "t_end", "status", "osc", "repeats",
+               "wall_time", "wall_times", "area_error", "actin_mass_error", "area_error_late",
+               "actin_mass_error_late", "area_T", "actin_mass_T",
                "myosin_drift", "min_quality", "threads", "numpy_preloaded", "message")
 
 
@@ -220,6 +223,9 @@ def run_case(case: dict) -> dict:
         raise RuntimeError("series not recorded on the error grid")
     curves = {q: [float(v) for v in np.asarray(series[q])[idx]] for q in QUANTITIES}
     mm = np.asarray(series["myosin_mass"])
+    from .stability import period2
+
+    row["osc_full"] = period2(series["t"], series["actin_mass"])[0]
     row.update(cells=int(cells), repeats=len(walls), wall_time=float(min(walls)),
                wall_times=";".join(f"{w:.4g}" for w in walls), area_T=float(series["area"][-1]),
                actin_mass_T=float(series["actin_mass"][-1]), myosin_drift=float(np.max(np.abs(mm / mm[0] - 1))),
@@ -298,6 +304,28 @@ def reference(rows, scene):
     return out
 
 
+def flag_unstable(r):
+    """Set r['osc'] (period-2 amplitude of the actin mass over the second half of the window, from the
+    full series if the run recorded it, else from the curves sampled every GRID — every 5th step at
+    dt = 4e-3, an odd stride, so a period-2 mode shows) and turn status "ok" into "unstable" when it
+    exceeds validation.stability.OSC_BOUND: such runs completed but are garbage (2-SBDF beyond its
+    limit); they are kept in the table and left out of the fronts."""
+    from .stability import OSC_BOUND, period2
+
+    if r["status"] not in ("ok", "unstable") or not r.get("curves"):
+        r.setdefault("osc", math.nan)
+        return r
+    if r.get("osc_full") is not None and math.isfinite(r["osc_full"]):
+        r["osc"] = r["osc_full"]
+    else:
+        t = _grid(r["t_end"])
+        r["osc"] = period2(t, r["curves"]["actin_mass"])[0]
+    if r["osc"] > OSC_BOUND:
+        r["status"] = "unstable"
+        r["message"] = f"completed, but a period-2 oscillation of the actin mass of relative amplitude {r['osc']:.1e}"
+    return r
+
+
 def add_errors(rows):
     """Fill area_error / actin_mass_error of each ok row from its scene's reference; returns
     (rows sorted, {scene: reference or None})."""
@@ -310,14 +338,20 @@ def add_errors(rows):
         except ValueError:
             refs[sc] = None
     for r in rows:
+        flag_unstable(r)
+    for r in rows:
         ref = refs.get(r["scene"])
         for q in QUANTITIES:
             key = f"{q}_error"
-            if r["status"] != "ok" or ref is None or not r.get("curves"):
-                r[key] = math.nan
+            if r["status"] not in ("ok", "unstable") or ref is None or not r.get("curves"):
+                r[key] = r[f"{q}_error_late"] = math.nan
                 continue
             y, yr = np.asarray(r["curves"][q])[1:], np.asarray(ref["curves"][q])[1:]
-            r[key] = float(np.max(np.abs(y / yr - 1)))
+            e = np.abs(y / yr - 1)
+            r[key] = float(np.max(e))
+            late = e[np.asarray(_grid(r["t_end"]))[1:] >= LATE - 1e-12]
+            r[f"{q}_error_late"] = float(np.max(late)) if late.size else math.nan  # window shorter than LATE
+        r["actin_mass_late_error"] = r["actin_mass_error_late"]  # the name `findings`/`cheapest` use
     rows.sort(key=lambda r: (r["scene"], r["method"], r["target_cells"], -r["dt"]))
     return rows, refs
 
@@ -371,7 +405,11 @@ def figure(rows, refs, path):
                     continue
                 col, mk = style[m]
                 ax.scatter([r["wall_time"] for r in ok], [r[f"{q}_error"] for r in ok], s=14, c=col, marker=mk,
-                           alpha=0.55, label=f"{m} ({SCHEME_OF[m]})")
+                           alpha=0.55, label=LABEL[m])
+                bad = [r for r in rr if r["status"] == "unstable" and r[f"{q}_error"] > 0]
+                if bad:
+                    ax.scatter([r["wall_time"] for r in bad], [r[f"{q}_error"] for r in bad], s=18, c=col,
+                               marker="x", label=f"{m}: completed but unstable (period 2)")
                 fr = pareto(rr, q)
                 ax.plot([r["wall_time"] for r in fr], [r[f"{q}_error"] for r in fr], color=col, lw=1.2)
             d = (refs.get(sc) or {}).get("delta", {}).get(q, math.nan)
@@ -402,11 +440,13 @@ def _f(x, spec=".2e"):
 
 
 def findings(rows, refs) -> list:
-    """Plain statements: which method is cheaper at each error level, per scene and quantity."""
+    """Plain statements: which method is cheaper at each error level, per scene and quantity (and the
+    actin mass after the initial transient, t >= LATE)."""
     lines = []
     for sc in sorted({r["scene"] for r in rows}):
-        for q in QUANTITIES:
+        for q in QUANTITIES + ("actin_mass_late",):
             rr = [r for r in rows if r["scene"] == sc]
+            d = (refs.get(sc) or {}).get("delta", {}).get(q.replace("_late", ""), math.nan)
             parts = []
             for lev in LEVELS:
                 best = {m: cheapest([r for r in rr if r["method"] == m], q, lev) for m in METHODS}
@@ -417,9 +457,11 @@ def findings(rows, refs) -> list:
                 win = min(have, key=lambda m: have[m]["wall_time"])
                 desc = ", ".join(f"{m} {_f(b['wall_time'], '.3g')} s ({b['cells']} cells, dt {b['dt']:g})"
                                  if b else f"{m} does not reach it" for m, b in best.items())
-                parts.append(f"at {lev:g}: **{win}** cheapest — {desc}")
-            d = (refs.get(sc) or {}).get("delta", {}).get(q, math.nan)
-            lines.append(f"- {sc}, {q} (reference gap δ = {_f(d)}): " + "; ".join(parts) + ".")
+                caveat = (f" (not resolved: below 2x the reference gap δ = {d:.1e})"
+                          if math.isfinite(d) and lev < 2 * d else "")
+                parts.append(f"at {lev:g}: **{win}** cheapest — {desc}{caveat}")
+            name = q if q != "actin_mass_late" else f"actin_mass for t >= {LATE:g}"
+            lines.append(f"- {sc}, {name} (reference gap δ = {_f(d)}): " + "; ".join(parts) + ".")
     return lines
 
 
@@ -453,6 +495,11 @@ def report(rows, out, command, refs=None, load="") -> Path:
          f"Regenerate: `{command}`", ""]
     if load:
         L += [f"Machine while it ran: {load}", ""]
+    nfail = sum(r["status"] == "failed" for r in rows)
+    nbad = sum(r["status"] == "unstable" for r in rows)
+    L += [f"Runs: {len(rows)}; {nfail} stopped with an error (status failed), {nbad} completed with a period-2 "
+          "oscillation of the actin mass (status unstable: 2-SBDF beyond its stability limit; the stepper does not "
+          "stop these). Both kinds are listed below and left out of the fronts and of the finding.", ""]
     L += ["Error: max over t = 0.02 k in the window of |q − q_ref|/|q_ref|. Cost: wall time of the time loop, "
           "fastest of the repeats, one BLAS thread per worker process. Files: `work-precision.csv` (every run), "
           "`work-precision.png` (error against cost, lines = each method's Pareto front).", "",
@@ -474,11 +521,13 @@ def report(rows, out, command, refs=None, load="") -> Path:
                  "the meshes with a dt sweep): " + ", ".join(
                      f"{m} {q} {_f(time_error_estimate(rows, sc, m, q))}" for m in ("fvcell", "fem") for q in QUANTITIES))
     L += ["", "## Every run", "", "| scene | method | cells | dt | status | wall [s] | repeats | area error | "
-          "actin-mass error | myosin drift |", "|---|---|---|---|---|---|---|---|---|---|"]
+          f"actin-mass error | actin-mass error, t >= {LATE:g} | myosin drift |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        st = r["status"] if r["status"] == "ok" else f"failed: {r['message'][:90]}"
+        st = r["status"] if r["status"] == "ok" else f"{r['status']}: {r['message'][:90]}"
         L.append(f"| {r['scene']} | {r['method']} | {r['cells']} | {r['dt']:g} | {st} | {_f(r['wall_time'], '.3g')} | "
-                 f"{r['repeats']} | {_f(r['area_error'])} | {_f(r['actin_mass_error'])} | {_f(r.get('myosin_drift'), '.1e')} |")
+                 f"{r['repeats']} | {_f(r['area_error'])} | {_f(r['actin_mass_error'])} | "
+                 f"{_f(r.get('actin_mass_error_late'))} | {_f(r.get('myosin_drift'), '.1e')} |")
     (out / "work-precision.md").write_text("\n".join(L) + "\n")
     (out / "work-precision-curves.json").write_text(json.dumps(
         dict(rows=[{k: v for k, v in r.items()} for r in rows],
@@ -486,6 +535,22 @@ def report(rows, out, command, refs=None, load="") -> Path:
                                                          "delta": ref["delta"], "per_method": ref["per_method"]}
                          for sc, ref in refs.items()}), default=float))
     return out / "work-precision.md"
+
+
+def report_from_json(path, out, command, load=""):
+    """Redo the report from a work-precision-curves.json (no runs)."""
+    import json
+
+    d = json.loads(Path(path).read_text())
+    rows = d["rows"]
+    for r in rows:
+        for k, v in list(r.items()):
+            if v is None and k.endswith("_error"):
+                r[k] = math.nan
+        if r.get("status") == "unstable":
+            r["status"] = "ok"
+    rows, refs = add_errors(rows)
+    return report(rows, out, command, refs, load)
 
 
 # --- command line (registered in validation/__main__.py) --------------------------------------
