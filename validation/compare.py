@@ -8,6 +8,9 @@ Definitions (window W = [T0, T1], recorded times t_n in W, both ends included):
 
     relative difference of q (area, actin_mass, myosin_mass):
         max_{t_n in W} |q_FV(t_n) − q_FEM(t_n)| / |q_FEM(t_n)|
+    area growth g(t) = |Ω(t)|/|Ω(0)| − 1 (each method's own initial area: the dynamics alone,
+    without the O(h²) polygonal-disk area), relative to the largest growth in the window:
+        max_{t_n in W} |g_FV(t_n) − g_FEM(t_n)| / max_{t_n in W} |g_FEM(t_n)|
     centroid difference (absolute, in units of the initial radius 1):
         max_{t_n in W} ‖c_FV(t_n) − c_FEM(t_n)‖₂,   c = (centroid_x, centroid_y)
     myosin conservation (each method on its own, over the whole run):
@@ -16,7 +19,7 @@ Definitions (window W = [T0, T1], recorded times t_n in W, both ends included):
 Near-uniform states can break symmetry on their own later in a run (model notes D5); after such an
 event curves from different methods need not agree, so every comparison names its window.
 
-    windowed_difference(t, a, b, window, relative=True) -> Difference
+    windowed_difference(t, a, b, window, relative=True, scale="pointwise") -> Difference
     conservation_drift(values) -> float
     compare(scene, params, window) -> Comparison          (runs both solvers)
     write_report(comparison, out, name, command) -> Path  (Markdown + PNG)
@@ -40,7 +43,10 @@ from fvcell.scenes import SCENES, get_scene
 METHODS = ("fv", "fem")
 LABELS = {"fv": "FV (fvcell)", "fem": "FEM (reference)"}
 RELATIVE = ("area", "actin_mass", "myosin_mass")
-QUANTITIES = RELATIVE + ("centroid",)
+QUANTITIES = RELATIVE + ("area_growth", "centroid")
+# How each quantity's difference is measured: relative pointwise, relative to the window's max, absolute
+SCALES = {"area": "pointwise", "actin_mass": "pointwise", "myosin_mass": "pointwise", "area_growth": "max",
+          "centroid": "absolute"}
 # Default comparison windows (see model notes D5): the near-uniform scene can collapse to the low
 # actin state and break symmetry on its own after t ~ 1.4 (paper weak form, rho_tot = 10); the
 # half-disk scene breaks symmetry by construction and stays a single moving cell through t = 2.
@@ -67,6 +73,13 @@ class Difference:
     t: float          # time of the maximum
     initial: float    # the same difference at the first time of the window
     relative: bool
+    scale: str = "pointwise"   # relative: "pointwise" (|b(t)|) or "max" (max_W |b|)
+
+    @property
+    def kind(self) -> str:
+        if not self.relative:
+            return "absolute"
+        return "relative" if self.scale == "pointwise" else "relative to max"
 
 
 def window_mask(t, window) -> np.ndarray:
@@ -81,27 +94,32 @@ def window_mask(t, window) -> np.ndarray:
     return m
 
 
-def windowed_difference(t, a, b, window, *, relative: bool = True) -> Difference:
+def windowed_difference(t, a, b, window, *, relative: bool = True, scale: str = "pointwise") -> Difference:
     """max over t in `window` of |a − b| / |b| (relative) or ‖a − b‖ (absolute).
 
     `a`, `b`: (n,) curves or (n, k) vector curves (the Euclidean norm of each row is taken) sampled
-    at the same times `t`. The relative form divides by |b(t)| pointwise (b is the reference).
+    at the same times `t`. The relative form divides by |b(t)| pointwise (b is the reference), or
+    with scale="max" by max over the window of |b| (for curves that start at zero).
     """
+    if scale not in ("pointwise", "max"):
+        raise ValueError(f"scale {scale!r}: use 'pointwise' or 'max'")
     t = np.asarray(t, float)
     a, b = np.asarray(a, float), np.asarray(b, float)
     if a.shape != b.shape or a.shape[0] != t.shape[0]:
         raise ValueError(f"curves must share the times: t {t.shape}, a {a.shape}, b {b.shape}")
     d = np.abs(a - b) if a.ndim == 1 else np.linalg.norm(a - b, axis=1)
+    m = window_mask(t, window)
     if relative:
         ref = np.abs(b) if b.ndim == 1 else np.linalg.norm(b, axis=1)
-        if np.any(ref[window_mask(t, window)] == 0):
+        if scale == "max":
+            ref = np.full_like(ref, np.max(ref[m]))
+        if np.any(ref[m] == 0):
             raise ValueError("relative difference against a reference curve that is zero in the window")
         with np.errstate(divide="ignore", invalid="ignore"):
             d = d / ref
-    m = window_mask(t, window)
     idx = np.flatnonzero(m)
     k = idx[np.argmax(d[idx])]
-    return Difference(float(d[k]), float(t[k]), float(d[idx[0]]), relative)
+    return Difference(float(d[k]), float(t[k]), float(d[idx[0]]), relative, scale if relative else "pointwise")
 
 
 def conservation_drift(values) -> float:
@@ -121,13 +139,27 @@ def check_same_times(a, b, what="series"):
                          f"({len(ta)} vs {len(tb)} rows, t_end {ta[-1]:g} vs {tb[-1]:g})")
 
 
+def curve(series, q: str) -> np.ndarray:
+    """The curve of quantity `q` (a series column, or the derived area_growth / centroid)."""
+    if q == "centroid":
+        return centroid(series)
+    if q == "area_growth":
+        a = np.asarray(series["area"], float)
+        return a / a[0] - 1.0
+    return np.asarray(series[q], float)
+
+
+def measure(a: dict, b: dict, q: str, window) -> Difference:
+    """The windowed difference of quantity `q` of series `a` against reference `b` (same times)."""
+    sc = SCALES[q]
+    return windowed_difference(a["t"], curve(a, q), curve(b, q), window, relative=sc != "absolute",
+                               scale="max" if sc == "max" else "pointwise")
+
+
 def differences(a: dict, b: dict, window) -> dict:
     """{quantity: Difference} of series `a` against reference series `b` (same times)."""
     check_same_times(a, b)
-    t = a["t"]
-    out = {q: windowed_difference(t, a[q], b[q], window) for q in RELATIVE}
-    out["centroid"] = windowed_difference(t, centroid(a), centroid(b), window, relative=False)
-    return out
+    return {q: measure(a, b, q, window) for q in QUANTITIES}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -316,6 +348,9 @@ Definitions (recorded times t_n = n dt in the window W = [T0, T1], both ends inc
 record every step, so no interpolation):
 
 - area, actin_mass, myosin_mass: max over t_n in W of |q_FV(t_n) - q_FEM(t_n)| / |q_FEM(t_n)|
+- area_growth, g(t) = area(t)/area(0) - 1 with each method's own initial area (the dynamics alone,
+  without the O(h^2) deficit of the polygonal disk, which both meshes have): max over t_n in W of
+  |g_FV(t_n) - g_FEM(t_n)| / max over W of |g_FEM|
 - centroid: max over t_n in W of |c_FV(t_n) - c_FEM(t_n)| (Euclidean, absolute, in units of the
   initial radius 1), c = (centroid_x, centroid_y)
 - "at T0": the same difference at the first time of the window (for T0 = 0 this is the difference of
@@ -340,12 +375,12 @@ def report_text(c: Comparison, command: str, figure: str | None) -> str:
     k1 = int(np.flatnonzero(window_mask(c.t, c.window))[-1])
     for q in QUANTITIES:
         d = c.diffs[q]
-        kind = "relative" if d.relative else "absolute"
+        kind = d.kind
         if q == "centroid":
             fv_v = "(%.3e, %.3e)" % (c.fv.series["centroid_x"][k1], c.fv.series["centroid_y"][k1])
             fe_v = "(%.3e, %.3e)" % (c.fem.series["centroid_x"][k1], c.fem.series["centroid_y"][k1])
         else:
-            fv_v, fe_v = f"{c.fv.series[q][k1]:.6f}", f"{c.fem.series[q][k1]:.6f}"
+            fv_v, fe_v = f"{curve(c.fv.series, q)[k1]:.6f}", f"{curve(c.fem.series, q)[k1]:.6f}"
         lines.append(f"| {q} ({kind}) | {fmt(d.value)} | {d.t:.3f} | {fmt(d.initial)} | {fv_v} | {fe_v} |")
     lines += ["", "## Myosin conservation and cost", "",
               "| method | cells | myosin drift | loop wall time (s) | ms/step |", "|---|---|---|---|---|"]
@@ -417,7 +452,7 @@ def summary(c: Comparison) -> dict:
     """Plain numbers of a comparison (for JSON and tests)."""
     return dict(scene=c.scene, load=c.params.model.load, window=list(c.window),
                 cells={"fv": c.fv.n_cells, "fem": c.fem.n_cells}, dt=c.params.numerics.dt,
-                diffs={q: dict(value=d.value, t=d.t, initial=d.initial, relative=d.relative)
+                diffs={q: dict(value=d.value, t=d.t, initial=d.initial, kind=d.kind)
                        for q, d in c.diffs.items()},
                 myosin_drift=c.drift, wall_time={"fv": c.fv.wall_time, "fem": c.fem.wall_time})
 
@@ -498,7 +533,7 @@ def main(args, argv=None) -> int:
     md = write_report(c, args.out, name, command_line(argv))
     write_json(c, Path(args.runs) / f"{name}.json")
     for q, d in c.diffs.items():
-        print(f"  {q:12s} max {'rel' if d.relative else 'abs'} diff {d.value:.3e} at t = {d.t:.3f} "
+        print(f"  {q:12s} max {d.kind} diff {d.value:.3e} at t = {d.t:.3f} "
               f"(at T0 {d.initial:.3e})")
     print(f"  myosin drift: FV {c.drift['fv']:.2e}, FEM {c.drift['fem']:.2e}")
     print(f"wrote {md} ({time.perf_counter() - start:.0f} s)")

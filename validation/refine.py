@@ -13,7 +13,8 @@ The half-disk scene starts from a discontinuous ρa, which both methods sample p
 centres, FEM at nodes): the sampled initial actin mass then converges at about first order in h.
 
 Measures (window W, times of the coarser level, relative to the finer / reference curve as in
-validation.compare; the centroid absolute):
+validation.compare.measure: pointwise for area and the masses, to the window's max for the area
+growth |Ω(t)|/|Ω(0)| − 1, absolute for the centroid):
     successive  d_i = max_W |q_i − q_{i+1}| / |q_{i+1}|     (method against itself one level finer)
     vs finest   E_i = max_W |q_i − q_{K−1}| / |q_{K−1}|
     FV–FEM      D_i = max_W |q_FV,i − q_FEM,i| / |q_FEM,i|
@@ -28,9 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .compare import (LABELS, METHODS, QUANTITIES, RELATIVE, TIME_TOL, WINDOW_REASONS, Run, centroid,
-                      command_line, conservation_drift, fmt, get_runs, resolve, settings_lines, window_mask,
-                      windowed_difference)
+from .compare import (METHODS, QUANTITIES, SCALES, TIME_TOL, WINDOW_REASONS, command_line,
+                      conservation_drift, curve, fmt, get_runs, measure, resolve, settings_lines, window_mask)
 
 MODES = ("both", "space", "time")
 BASE_CELLS, BASE_DT = 1000, 2e-3
@@ -67,11 +67,9 @@ def restrict(series: dict, t) -> dict:
 
 
 def diff(a: dict, b: dict, q: str, window) -> float:
-    """Max difference over the window of `a` against the (finer or reference) `b`, at a's times."""
-    bb = restrict(b, a["t"])
-    if q == "centroid":
-        return windowed_difference(a["t"], centroid(a), centroid(bb), window, relative=False).value
-    return windowed_difference(a["t"], a[q], bb[q], window).value
+    """Max difference over the window of `a` against the (finer or reference) `b`, at a's times
+    (measured as in validation.compare.measure)."""
+    return measure(a, restrict(b, a["t"]), q, window).value
 
 
 def order(coarse: float, fine: float) -> float:
@@ -130,7 +128,7 @@ def _value_at(series, q, t1):
     k = int(np.flatnonzero(window_mask(series["t"], (t1, t1)))[0])
     if q == "centroid":
         return f"({series['centroid_x'][k]:.4e}, {series['centroid_y'][k]:.4e})"
-    return f"{series[q][k]:.7f}"
+    return f"{curve(series, q)[k]:.7f}"
 
 
 def report_text(s: Study, command: str, figure: str | None) -> str:
@@ -158,8 +156,12 @@ def report_text(s: Study, command: str, figure: str | None) -> str:
               "so they are indicative only.", "",
               "## Measures", "",
               "All maxima over the window at the coarser level's times (every finer level records those "
-              "times too). Relative to the finer/reference curve for area, actin_mass, myosin_mass; absolute "
-              "(units of the initial radius) for the centroid.", "",
+              "times too). Relative to the finer/reference curve pointwise for area, actin_mass, myosin_mass; "
+              "relative to the window's largest growth for area_growth g = area(t)/area(0) - 1 (each run's own "
+              "initial area, so the O(h^2) area deficit of the polygonal disk drops out and only the dynamics, "
+              "including the first-order Euler mesh update, remain); absolute (units of the initial radius) "
+              "for the centroid. myosin_mass is conserved to round-off within each run, so its d_i and D_i "
+              "measure only the sampled initial data on different meshes.", "",
               "- d_i (successive): max_W |q_i - q_{i+1}| / |q_{i+1}|, a method against itself one level finer",
               "- E_i (vs finest): max_W |q_i - q_{K-1}| / |q_{K-1}|",
               "- D_i (FV-FEM): max_W |q_FV,i - q_FEM,i| / |q_FEM,i| at the same level",
@@ -191,7 +193,8 @@ def report_text(s: Study, command: str, figure: str | None) -> str:
     if figure:
         lines += ["## Figure", "", f"![refinement]({figure})", "",
                   "Top: the measures against h (log-log, reference slopes 1 and 2; dt is proportional to h in "
-                  "mode both). Bottom: FV - FEM relative area and actin-mass differences against t per level.", ""]
+                  "mode both). Bottom: FV - FEM differences against t per level (area and actin mass relative "
+                  "to FEM, area growth relative to FEM's largest growth, centroid x absolute).", ""]
     return "\n".join(lines)
 
 
@@ -199,7 +202,7 @@ def reading(s: Study) -> str:
     """Computed statements (no hand-written conclusions: the report is regenerated as is)."""
     K = len(s.levels)
     out = []
-    for q in ("area", "actin_mass", "myosin_mass", "centroid"):
+    for q in QUANTITIES:
         g = s.gap[q]
         trend = "shrinks" if all(g[i + 1] < g[i] for i in range(K - 1)) else "does not shrink monotonically"
         ords = ", ".join(f"{order(g[i], g[i + 1]):.2f}" for i in range(K - 1))
@@ -215,7 +218,11 @@ def reading(s: Study) -> str:
                                  f"error {fmt(est)}")
                 else:
                     parts.append(f"{m.upper()} not in the asymptotic range (order {p:.2f})")
-        # Is the finest gap explained by the two methods' own remaining errors?
+        # Is the finest gap small against the two methods' own changes (a shared error)?
+        own = max(s.succ[("fv", q)][-1], s.succ[("fem", q)][-1])
+        if g[-1] > 0 and own > 0:
+            parts.append(f"finest FV-FEM difference / larger last-level change of either method = "
+                         f"{g[-1] / own:.2g}")
         out.append("; ".join(parts) + ".")
     return "\n".join(out)
 
@@ -225,6 +232,7 @@ def figure(s: Study, path: Path, dpi: int = 80) -> Path:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     K = len(s.levels)
     if s.mode == "time":
@@ -233,8 +241,9 @@ def figure(s: Study, path: Path, dpi: int = 80) -> Path:
     else:
         x = np.array([s.h(i) for i in range(K)])
         xlab = "h = sqrt(pi/N)"
-    fig, axes = plt.subplots(2, 3, figsize=(11, 6.5))
-    for ax, q in zip(axes[0], ("area", "actin_mass", "centroid")):
+    top = ("area", "area_growth", "actin_mass", "centroid")
+    fig, axes = plt.subplots(2, 4, figsize=(13, 6.5))
+    for ax, q in zip(axes[0], top):
         for m, mk in (("fv", "o-"), ("fem", "s-")):
             ax.loglog(x[:-1], s.succ[(m, q)], mk, ms=4, label=f"{m.upper()} successive d_i")
         ax.loglog(x, s.gap[q], "^-", ms=5, color="k", label="FV−FEM D_i")
@@ -243,17 +252,27 @@ def figure(s: Study, path: Path, dpi: int = 80) -> Path:
             y0 = max(ys)
             for p, ls in ((1, ":"), (2, "--")):
                 ax.loglog(x, y0 * (x / x[0]) ** p, ls, color="0.5", lw=0.8, label=f"slope {p}")
-        ax.set_title(q + (" (absolute)" if q == "centroid" else " (relative)"), fontsize=9)
+        ax.set_title(f"{q} ({SCALES[q] if SCALES[q] == 'absolute' else 'relative'})", fontsize=9)
         ax.set_xlabel(xlab)
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xticks(x, [f"{v:.3g}" for v in x])
         ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=6)
-    for ax, q in zip(axes[1], ("area", "actin_mass", "myosin_mass")):
+    for ax, q in zip(axes[1], ("area", "area_growth", "actin_mass", "centroid_x")):
         for i in range(K):
             a, b = s.runs["fv"][i].series, s.runs["fem"][i].series
             L = s.levels[i]
-            ax.plot(a["t"], (a[q] - b[q]) / np.abs(b[q]), lw=1, label=f"{s.runs['fem'][i].n_cells} cells, dt {L.dt:g}")
+            if q == "centroid_x":
+                y = a[q] - b[q]
+            elif q == "area_growth":
+                gb = curve(b, q)
+                y = (curve(a, q) - gb) / np.max(np.abs(gb[window_mask(b["t"], s.window)]))
+            else:
+                y = (a[q] - b[q]) / np.abs(b[q])
+            ax.plot(a["t"], y, lw=1, label=f"{s.runs['fem'][i].n_cells} cells, dt {L.dt:g}")
         ax.axvspan(*s.window, color="0.92", zorder=0)
-        ax.set_title(f"(FV − FEM)/|FEM|: {q}", fontsize=9)
+        title = {"centroid_x": "FV − FEM: centroid x", "area_growth": "(g_FV − g_FEM)/max|g_FEM|"}
+        ax.set_title(title.get(q, f"(FV − FEM)/|FEM|: {q}"), fontsize=9)
         ax.set_xlabel("t")
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
