@@ -11,6 +11,7 @@ know whether it is a force balance or a prescribed field.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +61,17 @@ class Stepper:
     model: fvcell.parameters.Model; scheme: a name in fvcell.schemes.SCHEMES (the first step is
     always BE, eq 3.39–3.40); assembly: "fast" (cached sparse operators) or "fipy" (FiPy terms on
     an FVMesh moved in place; slower, same equations).
+
+    Checks after every step (a failure raises StepFailure naming the step and time): non-finite
+    values, ρ < −negative_tolerance, inverted or badly shaped cells (quality < min_quality), and a
+    period-2 oscillation of the actin mass M = Σ Vᵢρaᵢ, the signature of 2-SBDF beyond its
+    stability limit (model notes D7; it can stay positive and finite, so the other checks miss
+    it): the amplitude pₙ = |Mₙ − 3Mₙ₋₁ + 3Mₙ₋₂ − Mₙ₋₃| / (8|Mₙ|) (exactly a for a component
+    a(−1)ⁿ, τ³|M‴|/8 for a smooth curve) above `period2_bound` at each of the last
+    `period2_steps` + 1 steps and not smaller than `period2_steps` steps ago. A decaying
+    transient, however large, passes (the stiff start does give pₙ > 1 at step 3). The bound
+    and window were chosen on the stability-map trials (500 cells, T = 1): every trial the map
+    calls stable passes, and the runs that end in a sustained oscillation stop by step 25.
     """
 
     topo: Topology
@@ -71,10 +83,16 @@ class Stepper:
     assembly: str = "fast"
     negative_tolerance: float = 1e-8
     min_quality: float = 0.05
+    period2_bound: float = 1e-2
+    period2_steps: int = 20
     timings: dict = field(default_factory=dict)
     _flow_cache: Flow | None = None
     _history: tuple | None = None  # (Vρa, Vρm, VRa) at level n−1
     _fvmesh: object = None
+    # The period-2 check's memory: the last 4 actin masses and the last period2_steps + 1 amplitudes
+    # (not checkpointed: after a restore the check re-arms within period2_steps + 4 steps).
+    _masses: deque = field(default_factory=lambda: deque(maxlen=4))
+    _period2: deque | None = None
 
     @classmethod
     def start(cls, topo, points, rho_a, rho_m, model, dt, flow, **kw) -> "Stepper":
@@ -142,6 +160,7 @@ class Stepper:
                 if lo < -self.negative_tolerance:
                     raise FloatingPointError(
                         f"{name} = {lo:.3g} below -{self.negative_tolerance:g} in cell {int(rho.argmin())}{where}")
+            self._check_period2(float(g.volumes @ rho_a), where)
         except (RuntimeError, FloatingPointError, np.linalg.LinAlgError) as err:
             msg = str(err) if "step" in str(err) else f"{err}{where}"
             raise StepFailure(msg, lev) from err
@@ -149,6 +168,24 @@ class Stepper:
         self.level = Level(n1, t1, pts, g, rho_a, rho_m)
         self._flow_cache = None
         return self.level
+
+    def _check_period2(self, mass, where):
+        """Record the actin mass of the new level; raise if a period-2 oscillation persists."""
+        if self._period2 is None:
+            self._period2 = deque(maxlen=self.period2_steps + 1)
+        ms = self._masses
+        ms.append(mass)
+        if len(ms) < 4:
+            return
+        p = abs(ms[3] - 3 * ms[2] + 3 * ms[1] - ms[0]) / (8 * abs(ms[3]))
+        amp = self._period2
+        amp.append(p)
+        if len(amp) == amp.maxlen and min(amp) > self.period2_bound and amp[-1] >= amp[0]:
+            raise FloatingPointError(
+                f"period-2 oscillation of the actin mass: amplitude {p:.2g} of the mass, above "
+                f"{self.period2_bound:g} for the last {len(amp)} steps and not decaying{where}. The time step "
+                f"{self.dt:g} is beyond the stability limit of scheme {self.scheme!r} (model notes D7): use a "
+                f"smaller --dt or --scheme sbdf2-stiff")
 
     def _moved_fvmesh(self, pts):
         from .fvmesh import FVMesh

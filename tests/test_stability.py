@@ -157,7 +157,7 @@ def test_paper_scheme_inside_its_limit_is_stable_and_accurate(rho_tot):
 def test_paper_scheme_beyond_its_limit_is_caught(rho_tot):
     """1.25x the D7 prediction (rho_tot = 5: 1.25 x 2.2e-3, just below the end-state bound 2.8e-3).
     Either the stepper stops with a clear error, or the run completes and the period-2 check flags
-    it. The second case is garbage the stepper does not catch (see the xfail test below)."""
+    it (runs whose oscillation decays before the stepper's period-2 check fires)."""
     tau = tau_near(1.25 * PREDICTED[("sbdf2", rho_tot)][0], T_LIMIT)
     s, err = run(dt=tau, rho_tot=rho_tot)
     if err is not None:
@@ -169,12 +169,31 @@ def test_paper_scheme_beyond_its_limit_is_caught(rho_tot):
     assert not a["stable"] and "(b)" in a["reason"]
 
 
-@pytest.mark.xfail(strict=True, reason="the stepper has no period-2 check: sbdf2 beyond its limit at rho_tot = 16 "
-                                       "completes with a large positive oscillation (proposed check in the report)")
 def test_stepper_stops_a_period_two_oscillation():
+    """sbdf2 at 1.25x its limit for rho_tot = 16 stays positive and finite but oscillates with period
+    2 (the map's trials: amplitude 0.1-0.6 of the actin mass, sustained); the stepper's period-2
+    check stops it early, with a message naming the step, the time and the way out."""
     tau = tau_near(1.25 * PREDICTED[("sbdf2", 16.0)][0], T_LIMIT)
     s, err = run(dt=tau, rho_tot=16.0)
-    assert err is not None
+    assert err is not None, "the run completed"
+    assert_clear_error(err)
+    assert "period-2" in err and "sbdf2-stiff" in err, err
+    step = int(err.split("at step ")[1].split(",")[0])
+    print(f"\nstopped at step {step} of {round(T_LIMIT / tau)}: {err}")
+    assert step <= 40
+
+
+def test_period_two_check_lets_a_decaying_transient_pass():
+    """rho_tot = 5 just inside the map's limit (2.72e-3, 500 cells): the start's stiff transient gives
+    a period-2 amplitude above 1e-2 for ~90 steps, decaying; the run must complete and stay accurate."""
+    tau = tau_near(2.65e-3, T_LIMIT)
+    s, err = run(dt=tau, rho_tot=5.0)
+    assert err is None, err
+    p = np.abs(np.diff(s["actin_mass"], 3)) / 8 / np.abs(s["actin_mass"][3:])
+    long_run = max(len(x) for x in "".join("1" if v > 1e-2 else "0" for v in p).split("0"))
+    print(f"\nrho_tot=5 tau={tau:.4g}: max amplitude {p.max():.2g}, {long_run} consecutive steps above 1e-2")
+    assert p.max() > 1e-2      # the check had something to ignore
+    assert rel_error(s, ref_series(5.0), "area") < 1e-3
 
 
 STIFF_MASS_BOUND = {1.0: 1e-3, 6.0: 5e-2}

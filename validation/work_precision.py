@@ -498,8 +498,8 @@ def report(rows, out, command, refs=None, load="") -> Path:
     nfail = sum(r["status"] == "failed" for r in rows)
     nbad = sum(r["status"] == "unstable" for r in rows)
     L += [f"Runs: {len(rows)}; {nfail} stopped with an error (status failed), {nbad} completed with a period-2 "
-          "oscillation of the actin mass (status unstable: 2-SBDF beyond its stability limit; the stepper does not "
-          "stop these). Both kinds are listed below and left out of the fronts and of the finding.", ""]
+          "oscillation of the actin mass (status unstable: 2-SBDF beyond its stability limit; the FEM reference has "
+          "no check for it, fvcell's stepper stops a sustained one, listed as failed). Both kinds are listed below and left out of the fronts and of the finding.", ""]
     L += ["Error: max over t = 0.02 k in the window of |q − q_ref|/|q_ref|. Cost: wall time of the time loop, "
           "fastest of the repeats, one BLAS thread per worker process. Files: `work-precision.csv` (every run), "
           "`work-precision.png` (error against cost, lines = each method's Pareto front).", "",
