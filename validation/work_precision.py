@@ -525,7 +525,8 @@ def report(rows, out, command, refs=None, load="") -> Path:
           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         st = r["status"] if r["status"] == "ok" else f"{r['status']}: {r['message'][:90]}"
-        L.append(f"| {r['scene']} | {r['method']} | {r['cells']} | {r['dt']:g} | {st} | {_f(r['wall_time'], '.3g')} | "
+        cells = r["cells"] or f"target {r['target_cells']}"   # a failed run may stop before it has a mesh size
+        L.append(f"| {r['scene']} | {r['method']} | {cells} | {r['dt']:g} | {st} | {_f(r['wall_time'], '.3g')} | "
                  f"{r['repeats']} | {_f(r['area_error'])} | {_f(r['actin_mass_error'])} | "
                  f"{_f(r.get('actin_mass_error_late'))} | {_f(r.get('myosin_drift'), '.1e')} |")
     (out / "work-precision.md").write_text("\n".join(L) + "\n")
@@ -597,8 +598,9 @@ def main(args, argv=None) -> int:
     t0 = time.perf_counter()
 
     def progress(i, n, r):
-        print(f"[{i}/{n}] {r['scene']} {r['method']} {r.get('cells')} cells dt {r['dt']:g}: {r['status']} "
-              f"{_f(r.get('wall_time'), '.3g')} s ({time.perf_counter() - t0:.0f} s elapsed)", flush=True)
+        print(f"[{i}/{n}] {r['scene']} {r['method']} {r.get('cells') or r['target_cells']} cells dt {r['dt']:g}: "
+              f"{r['status']} {_f(r.get('wall_time'), '.3g')} s ({time.perf_counter() - t0:.0f} s elapsed)"
+              + (f": {r['message'][:160]}" if r["status"] == "failed" else ""), flush=True)
 
     ex = default_executor(args.workers)
     try:
