@@ -332,3 +332,30 @@ def test_paper_claim_polarized_cell_moves_to_actin_side(claim_runs):
     assert np.all(np.diff(s["centroid_x"]) > 0)
     assert s["centroid_x"][-1] > 3e-3
     assert abs(s["centroid_y"][-1]) < 0.05 * s["centroid_x"][-1]
+
+
+def test_reference_shares_no_numerical_code_with_fvcell():
+    """The reference may import from fvcell only the parameter and scene definitions (and those two
+    import no fvcell numerics), so an error in one solver cannot hide in the other."""
+    import ast
+    from pathlib import Path
+
+    import fvcell
+    import validation.reference
+
+    def fvcell_imports(path):
+        out = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                name = ("fvcell." + node.module) if node.level and path.parent.name == "fvcell" else node.module
+                out.add(name)
+            elif isinstance(node, ast.Import):
+                out.update(a.name for a in node.names)
+        return {m for m in out if m == "fvcell" or m.startswith("fvcell.")}
+
+    ref_dir = Path(validation.reference.__file__).parent
+    used = set().union(*(fvcell_imports(p) for p in ref_dir.glob("*.py")))
+    assert used == {"fvcell.parameters", "fvcell.scenes"}, used
+    pkg = Path(fvcell.__file__).parent
+    assert fvcell_imports(pkg / "scenes.py") == {"fvcell.parameters"}
+    assert fvcell_imports(pkg / "parameters.py") == set()
