@@ -137,9 +137,13 @@ TOLERANCES = {
 
 
 @pytest.mark.parametrize("scene", ["paper-uniform", "paper-polarized"])
-def test_fv_matches_fem_small(scene):
+def test_fv_matches_fem_small(scene, tmp_path):
     p = Parameters().with_overrides({"cells": 1000, "dt": 1e-3, "t_end": 0.25, "load": "total-stress"})
     c = cmp.compare(scene, p, (0.0, 0.25))
+    md = cmp.write_report(c, tmp_path, "small", "python -m validation compare ...")
+    text = md.read_text()
+    assert (tmp_path / "small.png").stat().st_size > 10_000 and "![" in text
+    assert f"| area (relative) | {cmp.fmt(c.diffs['area'].value)} |" in text
     assert len(c.t) == 251 and c.t[-1] == pytest.approx(0.25)
     for q, tol in TOLERANCES[scene].items():
         assert c.diffs[q].value < tol, (q, c.diffs[q])

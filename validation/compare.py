@@ -431,6 +431,13 @@ def figure(c: Comparison, path: Path, dpi: int = 80) -> Path:
     axes[-1, 1].set_xlabel("t")
     fig.suptitle(f"{c.scene}, load {c.params.model.load}: FV {c.fv.n_cells} cells vs FEM {c.fem.n_cells} "
                  f"triangles, dt {c.params.numerics.dt:g}", fontsize=10)
+    return save_figure(fig, path, dpi)
+
+
+def save_figure(fig, path, dpi) -> Path:
+    """Lay out, save (creating the folder) and close a matplotlib figure; return its path."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -439,13 +446,18 @@ def figure(c: Comparison, path: Path, dpi: int = 80) -> Path:
     return path
 
 
-def write_report(c: Comparison, out, name: str, command: str) -> Path:
+def write_files(obj, out, name: str, command: str, figure_of, text_of) -> Path:
+    """`out/name.png` from figure_of(obj, path) and `out/name.md` from text_of(obj, command, png name)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    png = figure(c, out / f"{name}.png")
+    png = figure_of(obj, out / f"{name}.png")
     md = out / f"{name}.md"
-    md.write_text(report_text(c, command, png.name))
+    md.write_text(text_of(obj, command, png.name))
     return md
+
+
+def write_report(c: Comparison, out, name: str, command: str) -> Path:
+    return write_files(c, out, name, command, figure, report_text)
 
 
 def summary(c: Comparison) -> dict:

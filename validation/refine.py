@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from .compare import (METHODS, QUANTITIES, SCALES, TIME_TOL, WINDOW_REASONS, command_line,
-                      conservation_drift, curve, fmt, get_runs, measure, resolve, settings_lines, window_mask)
+                      conservation_drift, curve, fmt, get_runs, measure, resolve, save_figure, settings_lines,
+                      window_mask, write_files)
 
 MODES = ("both", "space", "time")
 BASE_CELLS, BASE_DT = 1000, 2e-3
@@ -278,21 +279,11 @@ def figure(s: Study, path: Path, dpi: int = 80) -> Path:
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
     axes[1, 0].legend(fontsize=6)
     fig.suptitle(f"refinement ({s.mode}): {s.scene}, load {s.params.model.load}", fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi)
 
 
 def write_report(s: Study, out, name: str, command: str) -> Path:
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    png = figure(s, out / f"{name}.png")
-    md = out / f"{name}.md"
-    md.write_text(report_text(s, command, png.name))
-    return md
+    return write_files(s, out, name, command, figure, report_text)
 
 
 def summary(s: Study) -> dict:
