@@ -177,7 +177,8 @@ class Stepper:
         ms.append(mass)
         if len(ms) < 4:
             return
-        p = abs(ms[3] - 3 * ms[2] + 3 * ms[1] - ms[0]) / (8 * abs(ms[3]))
+        scale = 8 * abs(ms[3])   # zero only for an actin-free state, which cannot oscillate
+        p = abs(ms[3] - 3 * ms[2] + 3 * ms[1] - ms[0]) / scale if scale > 0 else 0.0
         amp = self._period2
         amp.append(p)
         if len(amp) == amp.maxlen and min(amp) > self.period2_bound and amp[-1] >= amp[0]:

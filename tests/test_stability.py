@@ -169,6 +169,27 @@ def test_paper_scheme_beyond_its_limit_is_caught(rho_tot):
     assert not a["stable"] and "(b)" in a["reason"]
 
 
+@pytest.mark.parametrize("mass, stops_at", [
+    (lambda n: 1 + 0.05 * (-1.0) ** n, 23),       # sustained: 21 amplitudes need steps 3..23
+    (lambda n: 1 + 0.05 * (-1.02) ** n, 23),      # growing
+    (lambda n: 1 + 0.5 * (-0.9) ** n, None),      # decaying from 0.5: never
+    (lambda n: 1 + 0.005 * (-1.0) ** n, None),    # sustained but below the bound
+    (lambda n: 0.0 * n, None),                    # no actin at all
+    (lambda n: np.exp(-n / 50.0), None),          # smooth
+])
+def test_period_two_check_on_given_mass_sequences(mass, stops_at):
+    st = Stepper(topo=None, level=None, model=None, dt=1e-3, flow=None)
+    stopped = None
+    for n in range(200):
+        try:
+            st._check_period2(float(mass(n)), f" at step {n}, t = {n * 1e-3:g}")
+        except FloatingPointError as err:
+            stopped = n
+            assert "period-2" in str(err) and f"at step {n}," in str(err)
+            break
+    assert stopped == stops_at
+
+
 def test_stepper_stops_a_period_two_oscillation():
     """sbdf2 at 1.25x its limit for rho_tot = 16 stays positive and finite but oscillates with period
     2 (the map's trials: amplitude 0.1-0.6 of the actin mass, sustained); the stepper's period-2
