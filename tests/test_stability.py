@@ -205,8 +205,9 @@ def test_stepper_stops_a_period_two_oscillation():
 
 
 def test_period_two_check_lets_a_decaying_transient_pass():
-    """rho_tot = 5 just inside the map's limit (2.72e-3, 500 cells): the start's stiff transient gives
-    a period-2 amplitude above 1e-2 for ~90 steps, decaying; the run must complete and stay accurate."""
+    """rho_tot = 5 just inside the map's limit (2.72e-3 at 500 cells): the start's stiff transient gives
+    a period-2 amplitude up to ~2, above 1e-2 for tens of steps (34 measured here at 300 cells, 86 at
+    the map's limit), decaying; the run must complete and stay accurate."""
     tau = tau_near(2.65e-3, T_LIMIT)
     s, err = run(dt=tau, rho_tot=5.0)
     assert err is None, err
