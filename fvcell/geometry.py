@@ -43,7 +43,8 @@ class Topology:
     left/right (Nf,): the cells on either side (right = -1 on the boundary), with FiPy's
     faceCellIDs convention (left = faceCellIDs[0]); stencil_vertex/stencil_cell: the (vertex, cell)
     pairs of the interpolation stencil (cells touching the vertex, plus, for boundary vertices,
-    the cells touching its neighbours).
+    the cells touching its neighbours), sorted by vertex then cell; pattern: the index maps that
+    assemble the operators of `geometry` (`Pattern`).
     """
 
     triangles: np.ndarray
@@ -54,6 +55,7 @@ class Topology:
     stencil_vertex: np.ndarray
     stencil_cell: np.ndarray
     n_vertices: int
+    pattern: "Pattern"
 
     @property
     def n_cells(self) -> int:
@@ -92,7 +94,53 @@ class Topology:
         right[inv_s[~first]] = cell_s[~first]
         nv = int(tri.max()) + 1
         sv, sc = _stencil(tri, uniq, right, nv)
-        return cls(tri, uniq, cell_faces, left, right, sv, sc, nv)
+        return cls(tri, uniq, cell_faces, left, right, sv, sc, nv, _pattern(uniq, left, right, sv, sc, nv, nc))
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """Fixed sparsity patterns of P, Gt, Gn, and the constant C, with the maps that fill them.
+
+    Gt's interior row f is (P[b] − P[a])/|f|, so each of its terms is one stencil entry k of one of
+    the face's vertices: (face g_face, entry g_k, side g_side = +1 for faces[f, 1], −1 for
+    faces[f, 0]). gt_slot / gn_slot put each term into its matrix's data array (np.bincount); Gn
+    adds the two jump terms (u_R − u_L) of each interior face (slots gn_jump_r, gn_jump_l)."""
+
+    p_indptr: np.ndarray
+    g_face: np.ndarray
+    g_k: np.ndarray
+    g_side: np.ndarray
+    gt: tuple          # (slot per term, indices, indptr)
+    gn: tuple          # (slot per term, indices, indptr)
+    gn_jump_r: np.ndarray
+    gn_jump_l: np.ndarray
+    C: sp.csr_matrix
+
+
+def _csr_pattern(rows, cols, n_rows, n_cols):
+    """(slot of each (row, col) term, indices, indptr) of the CSR pattern they make (duplicates summed)."""
+    keys, slot = np.unique(rows * n_cols + cols, return_inverse=True)
+    indptr = np.r_[0, np.cumsum(np.bincount(keys // n_cols, minlength=n_rows))]
+    return slot.ravel(), keys % n_cols, indptr
+
+
+def _pattern(faces, left, right, sv, sc, nv, nc) -> Pattern:
+    nf = len(faces)
+    p_indptr = np.r_[0, np.cumsum(np.bincount(sv, minlength=nv))]
+    fi = np.flatnonzero(right >= 0)
+    face = np.r_[fi, fi]
+    vert = np.r_[faces[fi, 0], faces[fi, 1]]
+    side = np.r_[-np.ones(len(fi)), np.ones(len(fi))]
+    count = np.diff(p_indptr)[vert]
+    start = np.repeat(p_indptr[vert] - np.r_[0, np.cumsum(count)[:-1]], count)
+    g_k = start + np.arange(count.sum())
+    g_face, g_side = np.repeat(face, count), np.repeat(side, count)
+    gt = _csr_pattern(g_face, sc[g_k], nf, nc)
+    slot, ind, ptr = _csr_pattern(np.r_[g_face, fi, fi], np.r_[sc[g_k], right[fi], left[fi]], nf, nc)
+    m = len(g_k)
+    C = sp.csr_matrix((np.r_[np.ones(nf), -np.ones(len(fi))], (np.r_[left, right[fi]], np.r_[np.arange(nf), fi])),
+                      shape=(nc, nf))
+    return Pattern(p_indptr, g_face, g_k, g_side, gt, (slot[:m], ind, ptr), slot[m:m + len(fi)], slot[m + len(fi):], C)
 
 
 def _stencil(tri, faces, right, nv):
@@ -171,7 +219,7 @@ def interpolation(topo: Topology, points, centres) -> sp.csr_matrix:
     N = N.reshape(topo.n_vertices, 3, 3)
     row0 = np.linalg.solve(N, np.broadcast_to(np.eye(3)[0], (topo.n_vertices, 3))[..., None])[..., 0]
     weights = w * np.sum(row0[v] * basis, 1)
-    return sp.csr_matrix((weights, (v, c)), shape=(topo.n_vertices, topo.n_cells))
+    return sp.csr_matrix((weights, c, topo.pattern.p_indptr), shape=(topo.n_vertices, topo.n_cells))
 
 
 def geometry(topo: Topology, points) -> Geometry:
@@ -197,20 +245,20 @@ def geometry(topo: Topology, points) -> Geometry:
     xr = np.where(interior[:, None], cen[np.where(interior, R, 0)], mid)
     e = xr - cen[L]
     P = interpolation(topo, points, cen)
-    nf, nc = topo.n_faces, topo.n_cells
+    pat, shape = topo.pattern, (topo.n_faces, topo.n_cells)
     fi = np.flatnonzero(interior)
-    # tangential difference (u_b − u_a)/|f| on interior faces: rows of P
-    Dt = (sp.csr_matrix((np.ones(len(fi)), (fi, b[fi])), shape=(nf, topo.n_vertices))
-          - sp.csr_matrix((np.ones(len(fi)), (fi, a[fi])), shape=(nf, topo.n_vertices))) @ P
-    Gt = sp.diags(1.0 / length) @ Dt
+    # terms of Gt = (u_b − u_a)/|f|: +P for vertex b, −P for vertex a (b = faces[f, 1] when forward)
+    f = pat.g_face
+    term = np.where(forward[f], pat.g_side, -pat.g_side) * P.data[pat.g_k] / length[f]
+    Gt = sp.csr_matrix((np.bincount(pat.gt[0], term, len(pat.gt[1])), pat.gt[1], pat.gt[2]), shape=shape)
     en = np.sum(e * n, 1)
     et = np.sum(e * t, 1)
-    jump = sp.csr_matrix((np.r_[np.ones(len(fi)), -np.ones(len(fi))], (np.r_[fi, fi], np.r_[R[fi], L[fi]])),
-                         shape=(nf, nc))
-    Gn = (sp.diags(np.where(interior, 1.0 / en, 0.0)) @ (jump - sp.diags(et) @ Gt)).tocsr()
-    C = sp.csr_matrix((np.r_[np.ones(nf), -np.ones(len(fi))], (np.r_[L, R[fi]], np.r_[np.arange(nf), fi])),
-                      shape=(nc, nf))
-    return Geometry(vol, cen, length, n, t, mid, e, a, b, P, Gn.tocsr(), Gt.tocsr(), C)
+    # Gn = [(u_R − u_L) − (e·t) Gt u] / (e·n) on interior faces
+    gn = np.bincount(pat.gn[0], -et[f] / en[f] * term, len(pat.gn[1]))
+    gn += np.bincount(pat.gn_jump_r, 1.0 / en[fi], len(gn)) - np.bincount(pat.gn_jump_l, 1.0 / en[fi], len(gn))
+    Gn = sp.csr_matrix((gn, pat.gn[1], pat.gn[2]), shape=shape)
+    C = pat.C
+    return Geometry(vol, cen, length, n, t, mid, e, a, b, P, Gn, Gt, C)
 
 
 def non_orthogonality_deg(g: Geometry, interior: np.ndarray) -> np.ndarray:
