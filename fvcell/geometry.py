@@ -103,8 +103,9 @@ class Pattern:
 
     Gt's interior row f is (P[b] − P[a])/|f|, so each of its terms is one stencil entry k of one of
     the face's vertices: (face g_face, entry g_k, side g_side = +1 for faces[f, 1], −1 for
-    faces[f, 0]). gt_slot / gn_slot put each term into its matrix's data array (np.bincount); Gn
-    adds the two jump terms (u_R − u_L) of each interior face (slots gn_jump_r, gn_jump_l)."""
+    faces[f, 0]). gt and gn hold (slot of each term in the matrix's data array, indices, indptr):
+    np.bincount over the slots sums the terms. Gn adds the two jump terms (u_R − u_L) of each
+    interior face (slots gn_jump_r, gn_jump_l). C is shared by every Geometry: never modify it."""
 
     p_indptr: np.ndarray
     g_face: np.ndarray
