@@ -139,18 +139,24 @@ def ref_series(rho_tot, scene="paper-uniform"):
     return s
 
 
-@pytest.mark.parametrize("rho_tot", RHO)
-def test_paper_scheme_inside_its_limit_is_stable_and_accurate(rho_tot):
-    tau = tau_near(0.8 * PREDICTED[("sbdf2", rho_tot)][0], T_LIMIT)
-    s, err = run(dt=tau, rho_tot=rho_tot)
+def stable_errors(scheme, tau, rho_tot):
+    """Run paper-uniform with `scheme` at `tau`; assert it completes, sane and stable (assess);
+    return (area error over [0, T], actin-mass error for t >= 0.1) against the sbdf2 reference."""
+    s, err = run(scheme=scheme, dt=tau, rho_tot=rho_tot)
     assert err is None, err
     assert_sane(s)
     a = assess(s, ref_series(rho_tot))
     mass = rel_error(s, ref_series(rho_tot), "actin_mass", t_from=0.1)
-    print(f"\nsbdf2 rho_tot={rho_tot:g} tau={tau:.3g}: {a['reason']}, area error {a['area_error']:.1e}, "
+    print(f"\n{scheme} rho_tot={rho_tot:g} tau={tau:.3g}: {a['reason']}, area error {a['area_error']:.1e}, "
           f"actin-mass error (t >= 0.1) {mass:.1e}")
     assert a["stable"], a["reason"]
-    assert a["area_error"] < 2e-4 and mass < 1e-3
+    return a["area_error"], mass
+
+
+@pytest.mark.parametrize("rho_tot", RHO)
+def test_paper_scheme_inside_its_limit_is_stable_and_accurate(rho_tot):
+    area, mass = stable_errors("sbdf2", tau_near(0.8 * PREDICTED[("sbdf2", rho_tot)][0], T_LIMIT), rho_tot)
+    assert area < 2e-4 and mass < 1e-3
 
 
 @pytest.mark.parametrize("rho_tot", RHO)
@@ -228,16 +234,8 @@ def test_stiff_scheme_at_and_beyond_the_paper_limit(rho_tot, factor):
     actin mass after the initial transient (t >= 0.1) within 1e-3 at 1x and 5e-2 at 6x (measured:
     up to 2.4e-2 at rho_tot = 10, tau = 2.1e-2, a damped ringing of the big steps after the
     transient; the first version of this test asked 2e-2 at 6x and failed there)."""
-    tau = tau_near(factor * PREDICTED[("sbdf2", rho_tot)][0], T_LIMIT)
-    s, err = run(scheme="sbdf2-stiff", dt=tau, rho_tot=rho_tot)
-    assert err is None, err
-    assert_sane(s)
-    a = assess(s, ref_series(rho_tot))
-    mass = rel_error(s, ref_series(rho_tot), "actin_mass", t_from=0.1)
-    print(f"\nsbdf2-stiff rho_tot={rho_tot:g} tau={tau:.3g}: {a['reason']}, area error {a['area_error']:.1e}, "
-          f"actin-mass error (t >= 0.1) {mass:.1e}")
-    assert a["stable"], a["reason"]
-    assert a["area_error"] < 1e-3 and mass < STIFF_MASS_BOUND[factor]
+    area, mass = stable_errors("sbdf2-stiff", tau_near(factor * PREDICTED[("sbdf2", rho_tot)][0], T_LIMIT), rho_tot)
+    assert area < 1e-3 and mass < STIFF_MASS_BOUND[factor]
 
 
 # --- rho_tot = 16 for a long run ------------------------------------------------------------
