@@ -4,8 +4,9 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from pathlib import Path
 
-from .parameters import LOADS, SCHEMES, Numerics, Parameters
+from .parameters import LOADS, MAX_CELLS, MIN_CELLS, SCHEMES, Numerics, Parameters
 from .scenes import DEFAULT_SCENE, SCENES
 
 _DEF = Numerics()
@@ -27,7 +28,8 @@ def parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="run a scene and write series.csv, run.json, fields (VTU/PVD) and PNG figures",
                        description="Run a scene. Defaults reproduce the paper's run (T = 4, tau = 1e-3, ~5000 cells).")
-    r.add_argument("scene", nargs="?", default=DEFAULT_SCENE, help=f"one of: {', '.join(SCENES)} (default {DEFAULT_SCENE})")
+    r.add_argument("scene", nargs="?", default=None, help=f"one of: {', '.join(SCENES)} (default {DEFAULT_SCENE}; "
+                   "with --resume, the run's own)")
     r.add_argument("--t-end", type=str, default=None, help=f"end time T (default {_DEF.t_end})")
     r.add_argument("--dt", type=str, default=None, help=f"time step tau (default {_DEF.dt})")
     r.add_argument("--cells", type=str, default=None, help=f"target number of triangles (default {_DEF.cells})")
@@ -37,15 +39,21 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--every", type=str, default=None, help=f"field output every N steps (default {_DEF.output_every})")
     r.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="any parameter by name: " + ", ".join(sorted(Parameters.names())))
-    r.add_argument("--out", default=None, help="output folder (default runs/latest, or the --resume folder)")
+    r.add_argument("--out", default=None, help="output folder (default: a new folder runs/SCENE-DATE-TIME, with "
+                   "runs/latest pointing to it; with --resume, the run's folder). A folder holding another run's "
+                   "files is refused unless --overwrite")
+    r.add_argument("--overwrite", action="store_true",
+                   help="remove the files of the run already in --out (only fvcell's own files) before starting")
     r.add_argument("--mesh", default=None, help="use this triangle mesh file (any meshio format) instead of a generated disk")
     r.add_argument("--resume", default=None, metavar="DIR",
-                   help="continue the run in DIR from its checkpoint.npz (options given here, e.g. --t-end, override)")
+                   help="continue the run in DIR from its checkpoint.npz; only --t-end (not shorter), --every and "
+                   "--set checkpoint_every=N may change")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     m = sub.add_parser("mesh", help="write a unit-disk mesh to a file meshio reads (.vtu, .msh, .xdmf, ...)")
-    m.add_argument("--cells", type=int, default=_DEF.cells)
-    m.add_argument("--l", type=float, default=0.8, help="radius of the vertex ring (periphery, D4)")
-    m.add_argument("--out", default="disk.vtu")
+    m.add_argument("--cells", type=str, default=str(_DEF.cells),
+                   help=f"target number of triangles, {MIN_CELLS} to {MAX_CELLS} (default {_DEF.cells})")
+    m.add_argument("--l", type=str, default="0.8", help="radius of the vertex ring (periphery, D4), 0 < l < 1")
+    m.add_argument("--out", default="disk.vtu", help="output file; the format follows the extension (meshio)")
     sub.add_parser("scenes", help="list the scenes")
     b = sub.add_parser("benchmark", help="time the default run's steps; write the per-step split to JSON")
     b.add_argument("--cells", type=int, default=_DEF.cells)
@@ -54,7 +62,81 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+class InputError(ValueError):
+    """Bad command-line input: printed as one line, exit status 2."""
+
+
+def _number(option, text, kind=float):
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise InputError(f"{option} {text!r}: not a number") from None
+    if kind is int:
+        if not (v == v and abs(v) != float("inf")) or v != int(v):
+            raise InputError(f"{option} {text!r}: not an integer")
+        return int(v)
+    return v
+
+
+def _check_mesh_out(path) -> str:
+    """`fvcell mesh --out PATH`: the folder must exist and be writable, the extension one meshio writes."""
+    import os
+    from pathlib import Path
+
+    import meshio
+
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"--out {path}: is a folder; give a file name such as {p / 'disk.vtu'}")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        raise InputError(f"--out {path}: folder {parent} does not exist")
+    if not parent.is_dir():
+        raise InputError(f"--out {path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"--out {path}: folder {parent} is not writable")
+    ext = "".join(p.suffixes[-2:]) if "".join(p.suffixes[-2:]) in meshio.extension_to_filetypes else p.suffix
+    if ext not in meshio.extension_to_filetypes:
+        raise InputError(f"--out {path}: unknown mesh format {ext or '(no extension)'!r}; use an extension meshio "
+                         f"writes, e.g. .vtu, .vtk, .msh, .xdmf, .obj, .off, .stl")
+    return str(p)
+
+
+def _mesh_cmd(args) -> int:
+    from .mesh import disk_mesh, quality, write_mesh
+
+    cells = _number("--cells", args.cells, int)
+    if not (MIN_CELLS <= cells <= MAX_CELLS):
+        raise InputError(f"--cells {args.cells}: out of range: allowed {MIN_CELLS} <= cells <= {MAX_CELLS}")
+    ell = _number("--l", args.l)
+    if not (0 < ell < 1):
+        raise InputError(f"--l {args.l}: out of range: allowed 0 < l < 1")
+    out = _check_mesh_out(args.out)
+    d = disk_mesh(cells, l=ell)
+    write_mesh(out, d)
+    q = quality(d.points, d.triangles)
+    print(f"wrote {out}: {d.n_cells} triangles, {len(d.points)} vertices, min angle {q.min_angle_deg:.1f} deg, "
+          f"max angle {q.max_angle_deg:.1f} deg, min quality {q.min_quality:.3f}, {d.seconds:.2f} s")
+    return 0
+
+
+def _check_mesh_file(path):
+    """`--mesh PATH`: readable, triangles only, a disk-like triangulation (before any work)."""
+    from .mesh import read_mesh, validate_triangulation
+
+    src = f"--mesh {path}"
+    validate_triangulation(*read_mesh(path, source=src), source=src)
+
+
 def main(argv=None) -> int:
+    try:
+        return _main(argv)
+    except InputError as err:
+        print(f"fvcell: error: {err}", file=sys.stderr)
+        return 2
+
+
+def _main(argv=None) -> int:
     args = parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(message)s")
     if args.cmd == "scenes":
@@ -62,19 +144,17 @@ def main(argv=None) -> int:
             print(f"{s.name:18s} {s.description}")
         return 0
     if args.cmd == "mesh":
-        from .mesh import quality, write_mesh, disk_mesh
-
-        d = disk_mesh(args.cells, l=args.l)
-        write_mesh(args.out, d)
-        q = quality(d.points, d.triangles)
-        print(f"wrote {args.out}: {d.n_cells} triangles, {len(d.points)} vertices, min angle {q.min_angle_deg:.1f} deg, "
-              f"max angle {q.max_angle_deg:.1f} deg, min quality {q.min_quality:.3f}, {d.seconds:.2f} s")
-        return 0
+        return _mesh_cmd(args)
     if args.cmd == "benchmark":
         from .benchmark import step_benchmark
 
+        if not (MIN_CELLS <= args.cells <= MAX_CELLS):
+            raise InputError(f"--cells {args.cells}: out of range: allowed {MIN_CELLS} <= cells <= {MAX_CELLS}")
+        if args.steps < 1:
+            raise InputError(f"--steps {args.steps}: out of range: allowed >= 1")
         print(step_benchmark(args.cells, args.steps, args.out))
         return 0
+    from . import output
     from .simulation import RunError, run
 
     over = _set(args.set)
@@ -82,10 +162,23 @@ def main(argv=None) -> int:
                       ("scheme", args.scheme), ("output_every", args.every)):
         if val is not None:
             over[name] = val
-    out = args.out if args.out is not None else (args.resume or "runs/latest")
+    link = None
     try:
+        if args.scene is not None and args.scene not in SCENES:
+            from .scenes import get_scene
+
+            get_scene(args.scene)   # KeyError with the closest name
+        if args.mesh is not None and args.resume is None:
+            _check_mesh_file(args.mesh)
+        if args.resume is not None:
+            out = args.out   # None: the run's own folder; anything else is refused by run()
+        elif args.out is not None:
+            out = args.out
+        else:
+            link = Path("runs") / "latest"
+            out = output.new_run_folder("runs", args.scene or DEFAULT_SCENE)
         res = run(args.scene, out=out, progress=not args.quiet, command="fvcell " + " ".join(argv or sys.argv[1:]),
-                  mesh=args.mesh, resume=args.resume, **over)
+                  mesh=args.mesh, resume=args.resume, overwrite=args.overwrite, link_latest=link, **over)
     except (KeyError, ValueError, FileNotFoundError) as err:
         print(f"fvcell: error: {err.args[0] if err.args else err}", file=sys.stderr)
         return 2
@@ -94,5 +187,5 @@ def main(argv=None) -> int:
         return 1
     s = res.series
     print(f"done: {len(s['t']) - 1} steps to t = {s['t'][-1]:g} in {res.wall_time:.1f} s; area {s['area'][0]:.5f} -> "
-          f"{s['area'][-1]:.5f}; outputs in {out}")
+          f"{s['area'][-1]:.5f}; outputs in {res.out}" + (f" ({link} points there)" if link else ""))
     return 0

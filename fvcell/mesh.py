@@ -224,22 +224,51 @@ def write_mesh(path, mesh: DiskMesh):
     to_meshio(mesh.points, mesh.triangles, {"delta": delta}).write(path)
 
 
-def read_mesh(path):
+def read_mesh(path, source=None):
     """(points (Nv, 2), triangles (Nc, 3)) as stored in any meshio-readable triangle mesh (not
-    reoriented: `validate_triangulation` checks orientation)."""
+    reoriented: `validate_triangulation` checks orientation). ValueError naming `source` (default
+    "mesh file 'PATH'") if the file is missing, a folder, not a mesh meshio reads, or not made of
+    triangles in the plane."""
+    import os
+
     import meshio
 
-    m = meshio.read(path)
+    from pathlib import Path
+
+    src = source or f"mesh file {str(path)!r}"
+    p = Path(path)
+    if not p.exists():
+        raise ValueError(f"{src}: no such file")
+    if p.is_dir():
+        raise ValueError(f"{src}: is a folder, not a mesh file")
+    if not os.access(p, os.R_OK):
+        raise ValueError(f"{src}: not readable (permission denied)")
+    import contextlib
+    import io
+
+    said = io.StringIO()
+    try:
+        # meshio prints its own errors and, for a file it cannot parse, calls sys.exit(1)
+        with contextlib.redirect_stdout(said), contextlib.redirect_stderr(said):
+            m = meshio.read(path)
+    except (Exception, SystemExit) as err:  # ReadError, SystemExit, and KeyError/ValueError/... on junk
+        text = " ".join(ln.strip().removeprefix("Error: ") for ln in said.getvalue().splitlines() if ln.strip())
+        detail = text or (str(err).strip() if not isinstance(err, SystemExit) else "") or type(err).__name__
+        raise ValueError(f"{src}: not a mesh file meshio can read ({detail}; formats by extension: .vtu, .vtk, "
+                         f".msh, .xdmf, .obj, .off, .stl, ...)") from None
     blocks = [c.data for c in m.cells if c.type == "triangle"]
     other = sorted({c.type for c in m.cells} - {"triangle", "line", "vertex"})
     if not blocks:
-        raise ValueError(f"mesh file {str(path)!r} has no triangle cells" + (f" (it has {', '.join(other)})" if other else ""))
+        raise ValueError(f"{src}: has no triangle cells" + (f" (it has {', '.join(other)}): only triangle meshes "
+                                                            "are supported" if other else ""))
     if other:
-        raise ValueError(f"mesh file {str(path)!r} mixes triangles with {', '.join(other)} cells: only triangles are supported")
+        raise ValueError(f"{src}: mixes triangles with {', '.join(other)} cells: only triangles are supported")
     tri = np.concatenate(blocks)
     pts = np.asarray(m.points, float)
+    if pts.ndim != 2 or pts.shape[1] not in (2, 3):
+        raise ValueError(f"{src}: expected 2D or 3D vertex coordinates, got an array of shape {pts.shape}")
     if pts.shape[1] == 3 and np.ptp(pts[:, 2]) > 1e-12 * max(np.ptp(pts[:, 0]), 1e-300):
-        raise ValueError(f"mesh file {str(path)!r} is not planar: its z coordinates vary")
+        raise ValueError(f"{src}: is not planar: its z coordinates vary")
     return pts[:, :2], tri.astype(np.int64)
 
 

@@ -8,6 +8,7 @@ keeps everything up to its last step.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import sys
 import time
@@ -79,18 +80,34 @@ def versions() -> dict:
 
 class RunInfo:
     """run.json: scene, every parameter, the seed, versions, command line, mesh facts, and at the
-    end the status (completed or the error), wall time and per-part timings."""
+    end the status (completed or the error), wall time and per-part timings.
 
-    def __init__(self, out: Path, setup, command=None, resumed_from=None):
+    `segments` is the run's history: one entry per start or resume with its command, start time,
+    step and time range, wall time, status and (for a resume) the numerics it changed. A resume
+    appends a segment; the model, initial state, mesh and scheme cannot change (see
+    `simulation.check_resume`), so the top-level parameters hold for the whole run."""
+
+    def __init__(self, out: Path, setup, command=None, resumed_from=None, changed=None):
         from .mesh import quality
 
         out.mkdir(parents=True, exist_ok=True)
         self.path = out / "run.json"
+        command = command if command is not None else " ".join(sys.argv)
+        now = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         if resumed_from is not None and self.path.exists():
             self.info = json.loads(self.path.read_text())
-            self.info.setdefault("resumed", []).append(
-                {"from_step": int(resumed_from), "command": command if command is not None else " ".join(sys.argv),
-                 "at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "parameters": setup.params.to_dict()})
+            segs = self.info.setdefault("segments", [])
+            if not segs:   # a run.json written before segments existed
+                segs.append({"command": self.info.get("command"), "started": self.info.get("started"),
+                             "from_step": 0, "t_from": 0.0, "to_step": self.info.get("steps_done"),
+                             "t_to": self.info.get("t_final"), "wall_seconds": self.info.get("wall_seconds"),
+                             "status": self.info.get("status")})
+            for sg in segs:
+                if sg.get("status") == "running":   # killed: it never finished
+                    sg["status"] = "interrupted"
+            dt = setup.params.numerics.dt
+            segs.append({"command": command, "started": now, "from_step": int(resumed_from),
+                         "t_from": float(resumed_from * dt), "status": "running", "changed": changed or {}})
             self.info["parameters"] = setup.params.to_dict()
             self.info["status"] = "running"
             self._write()
@@ -99,12 +116,12 @@ class RunInfo:
         self.info = {
             "scene": setup.scene.name, "description": setup.scene.description,
             "parameters": setup.params.to_dict(), "seed": setup.params.initial.seed,
-            "command": command if command is not None else " ".join(sys.argv),
-            "versions": versions(), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "command": command, "versions": versions(), "started": now,
             "mesh": {"cells": int(setup.disk.n_cells), "vertices": int(len(setup.disk.points)),
                      "min_angle_deg": q.min_angle_deg, "max_angle_deg": q.max_angle_deg,
                      "min_quality": q.min_quality, "generation_seconds": setup.disk.seconds},
             "status": "running",
+            "segments": [{"command": command, "started": now, "from_step": 0, "t_from": 0.0, "status": "running"}],
         }
         self._write()
 
@@ -117,12 +134,17 @@ class RunInfo:
         pass
 
     def finish(self, result, error):
-        n = max(len(result.series["t"]) - 1, 1)
+        seg = self.info["segments"][-1]
+        n = max(int(result.final.n) - int(seg["from_step"]), 1)
+        seg.update({"to_step": int(result.final.n), "t_to": float(result.final.t),
+                    "wall_seconds": result.wall_time, "status": "completed" if error is None else "failed"})
+        if error is not None:
+            seg["error"] = str(error)
         self.info.update({
             "status": "completed" if error is None else "failed",
             "error": None if error is None else str(error),
             "steps_done": int(result.final.n), "t_final": float(result.final.t),
-            "wall_seconds": result.wall_time,
+            "wall_seconds": float(sum(sg.get("wall_seconds") or 0.0 for sg in self.info["segments"])),
             "ms_per_step": {k: 1e3 * v / n for k, v in sorted(result.timings.items())},
         })
         self._write()
@@ -144,6 +166,10 @@ class Fields:
             for t, f in re.findall(r'timestep="([^"]+)" part="0" file="([^"]+)"', self.pvd.read_text()):
                 if int(re.search(r"frame_(\d+)", f).group(1)) < resume_from:
                     self.frames.append((float(t), f))
+        if resume_from is not None:   # frames at or after the restart step are rewritten: no stale ones
+            for f in self.dir.glob("frame_*.vtu"):
+                if int(f.stem.split("_")[1]) >= resume_from:
+                    f.unlink()
         self.tri, self.delta0 = setup.topo.triangles, setup.delta0
         self.last_n = setup.params.numerics.steps
 
@@ -194,3 +220,195 @@ class Progress:
 
     def finish(self, result, error):
         pass
+
+
+# ---------------------------------------------------------------------------------------------
+# Output folders: what belongs to a run, refusing another run's folder, the lock, runs/latest
+
+RUN_FILES = ("run.json", "series.csv", "fields.pvd", "checkpoint.npz", "fields.png", "mesh.png", "curves.png",
+             "run.json.tmp", "fields.pvd.tmp", "checkpoint.npz.tmp.npz")
+FRAMES = "fields/frame_*.vtu"
+LOCK = ".fvcell.lock"
+_HELD: set = set()   # lock files held by this process
+
+
+class OutputError(ValueError):
+    """The output folder cannot be used (a bad --out): raised before any work."""
+
+
+def run_files(out) -> list:
+    """The files of a run (what fvcell writes) present in folder `out`; other files are not a run's."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    found = [out / n for n in RUN_FILES if (out / n).exists()]
+    return found + sorted(out.glob(FRAMES))
+
+
+def _nearest_existing(path: Path) -> Path:
+    p = path
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def check_out(out, *, overwrite=False, resume=False, option="--out") -> Path:
+    """Refuse an output folder before any work: a file, a path through a file, a folder we cannot
+    write, a folder holding another run's files (unless `overwrite`, or `resume` of that run) or a
+    folder a live run is writing. Nothing is created or removed here."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{option} {out}: is a file, not a folder (give a folder for the run's outputs)")
+    base = _nearest_existing(out.absolute())
+    if not base.is_dir():
+        raise OutputError(f"{option} {out}: {base} is a file, so the folder cannot be created")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise OutputError(f"{option} {out}: folder {base} is not writable")
+    live = lock_owner(out)
+    if live is not None:
+        raise OutputError(f"{option} {out}: a live run is writing this folder (pid {live['pid']}, started "
+                          f"{live.get('started', '?')}, lock file {out / LOCK}); wait for it to end, or choose "
+                          f"another folder")
+    if not (overwrite or resume):
+        files = run_files(out)
+        if files:
+            names = ", ".join(sorted({f.name if f.parent == out else f"fields/{f.name}" for f in files})[:4])
+            raise OutputError(f"{option} {out}: the folder holds another run's files ({len(files)} files: "
+                              f"{names}{', ...' if len(files) > 4 else ''}); choose a new folder, continue that "
+                              f"run with --resume {out}, or pass --overwrite to remove its files first")
+    return out
+
+
+def remove_run_files(out) -> int:
+    """Remove the files of a previous run from `out` (only fvcell's own names); return how many."""
+    files = run_files(out)
+    for f in files:
+        f.unlink()
+    fields = Path(out) / "fields"
+    if fields.is_dir() and not any(fields.iterdir()):
+        fields.rmdir()
+    return len(files)
+
+
+def _proc_start(pid):
+    """The start time of process `pid` (clock ticks since boot, Linux /proc), or None if unknown."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return int(stat.rsplit(")", 1)[1].split()[19])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def _alive(pid) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def lock_owner(out):
+    """The lock record of the live run writing `out`, or None (no lock, or a stale one left by a
+    run that was killed: its pid is gone or now belongs to another process)."""
+    path = Path(out) / LOCK
+    try:
+        info = json.loads(path.read_text())
+        pid = int(info["pid"])
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None   # unreadable: a half-written lock of a killed run
+    if info.get("host") not in (None, platform.node()):
+        return info   # another machine's run: cannot check, so count it as live
+    if pid == os.getpid():
+        return info if str(path.absolute()) in _HELD else None
+    if not _alive(pid):
+        return None
+    start = _proc_start(pid)
+    if start is not None and info.get("proc_start") is not None and start != info["proc_start"]:
+        return None   # the pid was reused by another process
+    return info
+
+
+class Lock:
+    """out/.fvcell.lock holding this process's pid while a run writes `out` (released at the end;
+    a killed run's lock is recognised as stale by `lock_owner`)."""
+
+    def __init__(self, out):
+        self.path = Path(out) / LOCK
+        self.held = False
+
+    def acquire(self, option="--out"):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        info = {"pid": os.getpid(), "host": platform.node(), "proc_start": _proc_start(os.getpid()),
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "command": " ".join(sys.argv)}
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                owner = lock_owner(self.path.parent)
+                if owner is not None:
+                    raise OutputError(f"{option} {self.path.parent}: a live run is writing this folder (pid "
+                                      f"{owner['pid']}, lock file {self.path}); wait for it to end, or choose "
+                                      f"another folder") from None
+                self.path.unlink(missing_ok=True)   # stale: left by a killed run
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(json.dumps(info))
+            self.held = True
+            _HELD.add(str(self.path.absolute()))
+            return self
+        raise OutputError(f"{option} {self.path.parent}: could not take the lock {self.path}")
+
+    def release(self):
+        if self.held:
+            _HELD.discard(str(self.path.absolute()))
+            self.path.unlink(missing_ok=True)
+            self.held = False
+
+
+def new_run_folder(root, scene) -> Path:
+    """A folder name under `root` for a new run: <scene>-<YYYYmmdd-HHMMSS>, with -2, -3, ... if taken.
+    Not created here (nothing is written before the run's input is validated)."""
+    root = Path(root)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    name = f"{scene}-{stamp}"
+    k = 1
+    while (root / name).exists() or (root / name).is_symlink():
+        k += 1
+        name = f"{scene}-{stamp}-{k}"
+    return root / name
+
+
+def point_latest(link, target) -> str:
+    """Make `link` (runs/latest) point to the run folder `target`: a relative symlink, or where
+    symlinks fail a text file holding the folder's path. A real folder left at `link` by an older
+    fvcell is renamed to latest-<its time> first (nothing is deleted). Returns what was done."""
+    link, target = Path(link), Path(target)
+    link.parent.mkdir(parents=True, exist_ok=True)
+    note = ""
+    if link.is_dir() and not link.is_symlink():
+        stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(link.stat().st_mtime))
+        moved = link.with_name(f"{link.name}-{stamp}")
+        k = 1
+        while moved.exists():
+            k += 1
+            moved = link.with_name(f"{link.name}-{stamp}-{k}")
+        link.rename(moved)
+        note = f"; the old folder {link} was renamed {moved}"
+    rel = os.path.relpath(target.absolute(), link.parent.absolute())
+    tmp = link.with_name(f".{link.name}.{os.getpid()}.tmp")
+    tmp.unlink(missing_ok=True)
+    try:
+        os.symlink(rel, tmp, target_is_directory=True)
+        tmp.replace(link)
+        return f"{link} -> {rel}{note}"
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        tmp.write_text(str(target.absolute()) + "\n")
+        tmp.replace(link)
+        return f"{link}: text pointer to {target.absolute()}{note}"

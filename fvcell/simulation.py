@@ -139,36 +139,81 @@ def snapshot_steps(steps: int, count: int = 5) -> set:
     return {round(k * steps / (count - 1)) for k in range(count)}
 
 
-def run(scene: str = "paper-uniform", params: Parameters | None = None, *, out=None, progress: bool = False,
+def run(scene: str | None = None, params: Parameters | None = None, *, out=None, progress: bool = False,
         figures: bool = True, assembly: str = "fast", command: str | None = None, mesh=None, resume=None,
-        **overrides) -> Result:
-    """Run `scene` to t_end. `overrides`: any parameter by name (e.g. t_end=1.0, rho_tot=16).
+        overwrite: bool = False, link_latest=None, **overrides) -> Result:
+    """Run `scene` (default paper-uniform) to t_end. `overrides`: any parameter by name (e.g.
+    t_end=1.0, rho_tot=16).
 
     With `out` (a folder), writes series.csv (flushed every step), run.json, fields/ (VTU + .pvd),
-    checkpoint.npz every `checkpoint_every` steps, and PNG figures. `resume`: a run folder with a
-    checkpoint; the run continues there from its last checkpoint (`overrides` may extend t_end).
+    checkpoint.npz every `checkpoint_every` steps and at the end, and PNG figures. A folder that
+    holds another run's files is refused unless `overwrite` (which removes that run's files first,
+    and only those); a folder a live run is writing is always refused (lock file `.fvcell.lock`
+    with the pid; a killed run's lock is stale and taken over). `link_latest`: a path (runs/latest)
+    to point at `out` once the run starts.
+
+    `resume`: a run folder with a checkpoint; the same run continues there from its last
+    checkpoint. Only t_end (not below the series' end), output_every and checkpoint_every may
+    change; a change of the model, the initial state, the mesh (cells, `mesh`), the scene, the
+    scheme or dt is refused naming it (`check_resume`). run.json keeps one segment per start/resume.
+
+    Everything is validated before any work (ValueError/KeyError naming the parameter or option).
     On a mid-run failure raises RunError naming the step and time, after writing what it has
     (series, a checkpoint of the last good state, figures, run.json with the error).
     """
     from . import checkpoint, output
+    from .scenes import DEFAULT_SCENE
+
+    changed = None
+    if resume is not None:
+        if out is not None and Path(out).absolute() != Path(resume).absolute():
+            raise ValueError(f"--out {out} with --resume {resume}: a resume continues in its own folder; leave out "
+                             f"--out (to continue there) or start a new run")
+        if overwrite:
+            raise ValueError(f"--overwrite with --resume {resume}: a resume continues the run and keeps its files")
+        out = Path(resume)
+        output.check_out(out, resume=True, option="--resume")
+        data, meta = checkpoint.load(resume)
+        changed = check_resume(resume, data, meta, scene=scene, mesh=mesh, params=params, overrides=overrides)
+        setup = setup_from_checkpoint(data, meta, **overrides)
+    else:
+        scene = DEFAULT_SCENE if scene is None else scene
+        if out is not None:
+            output.check_out(out, overwrite=overwrite)
+        setup = make_setup(scene, params, mesh=mesh, **overrides)
+    lock = None
+    if out is not None:
+        out = Path(out)
+        lock = output.Lock(out).acquire("--resume" if resume is not None else "--out")
+    try:
+        if out is not None and overwrite:
+            output.remove_run_files(out)
+        if link_latest is not None and out is not None:
+            output.point_latest(link_latest, out)
+        return _run_loop(setup, out, resume, progress, figures, assembly, command, changed, data if resume else None)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run_loop(setup, out, resume, progress, figures, assembly, command, changed, data) -> Result:
+    """The time loop of `run` (inputs validated, output folder locked)."""
+    from . import checkpoint, output
 
     if resume is not None:
-        data, meta = checkpoint.load(resume)
-        setup = setup_from_checkpoint(data, meta, **overrides)
-        out = Path(resume) if out is None else Path(out)
         flow = ForceBalanceFlow(setup.topo, setup.params.model, setup.delta0)
+        kw = {"assembly": assembly} if "assembly" in getattr(Stepper, "__dataclass_fields__", {}) else {}
         stepper = Stepper.restore(setup.topo, data, setup.params.model, setup.params.numerics.dt, flow,
-                                  scheme=setup.params.numerics.scheme, assembly=assembly)
-        scene = setup.scene.name
+                                  scheme=setup.params.numerics.scheme, **kw)
     else:
-        setup = make_setup(scene, params, mesh=mesh, **overrides)
         stepper = initial_stepper(setup, assembly)
+    scene = setup.scene.name
     p = setup.params
     steps, n0 = p.numerics.steps, stepper.level.n
     observers = [output.Memory()]
     if out is not None:
-        out = Path(out)
-        observers += [output.RunInfo(out, setup, command, resumed_from=n0 if resume is not None else None),
+        observers += [output.RunInfo(out, setup, command, resumed_from=n0 if resume is not None else None,
+                                     changed=changed),
                       output.SeriesCSV(out, resume_from=n0 if resume is not None else None),
                       output.Fields(out, setup, p.numerics.output_every, resume_from=n0 if resume is not None else None)]
         if resume is not None:
@@ -180,6 +225,7 @@ def run(scene: str = "paper-uniform", params: Parameters | None = None, *, out=N
     every = p.numerics.checkpoint_every
     t_start = time.perf_counter()
     error = None
+    saved = n0
     try:
         for n in range(n0, steps + 1):
             lev = stepper.level
@@ -191,8 +237,9 @@ def run(scene: str = "paper-uniform", params: Parameters | None = None, *, out=N
             if n in keep:
                 snaps[lev.t] = (lev.points.copy(), lev.rho_a.copy(), lev.rho_m.copy(),
                                 np.hypot(flow.beta[:, 0], flow.beta[:, 1]) if flow.beta is not None else None)
-            if out is not None and every and n % every == 0 and n > n0:
-                checkpoint.save(out, stepper, setup)
+            if out is not None and every and ((n % every == 0 and n > n0) or (n == steps and n != saved)):
+                checkpoint.save(out, stepper, setup)   # also at the end, so a resume continues from there
+                saved = n
             stepper.timings["output"] = stepper.timings.get("output", 0.0) + time.perf_counter() - t0
             if n < steps:
                 stepper.step()
@@ -215,3 +262,74 @@ def run(scene: str = "paper-uniform", params: Parameters | None = None, *, out=N
         raise RunError(f"run of {scene!r} failed: {error}" + (f"; outputs so far and a checkpoint of the last good "
                                                                 f"state are in {out}" if out else "")) from error
     return res
+
+
+# What a resume may change: the end time and the output cadences. Everything else defines the run.
+RESUMABLE = ("t_end", "output_every", "checkpoint_every")
+
+
+def check_resume(folder, data, meta, *, scene=None, mesh=None, params=None, overrides=None) -> dict:
+    """Refuse (ValueError naming them) the changes a resume of the run in `folder` cannot make;
+    return the allowed changes {name: [old, new]}.
+
+    Refused: another scene, a mesh file, a Parameters object, any model or initial-state
+    parameter, cells (the mesh), scheme, dt (2-SBDF keeps the previous level at the run's step:
+    continuing with another step would need a restart of the multistep history, which resume does
+    not do, and the step numbering of the series, frames and checkpoint is the run's), and a t_end
+    before the end of the series already written (a resume never shortens the run)."""
+    overrides = dict(overrides or {})
+    old = meta["params"]
+    problems = []
+    if scene is not None and scene != meta["scene"]:
+        problems.append(f"scene {meta['scene']!r} -> {scene!r}")
+    if mesh is not None:
+        problems.append(f"--mesh {mesh} (the run's mesh is in its checkpoint)")
+    if params is not None:
+        problems.append("a Parameters object (give only t_end, output_every or checkpoint_every)")
+    new = old.with_overrides(overrides)   # unknown names and bad values: KeyError/ValueError here
+    groups = {"model": "model", "initial": "initial state", "numerics": "numerics"}
+    od, nd = old.to_dict(), new.to_dict()
+    changed = {}
+    dt_msg = None
+    for g, what in groups.items():
+        for k, v in od[g].items():
+            w = nd[g][k]
+            if v == w:
+                continue
+            if k in RESUMABLE:
+                changed[k] = [v, w]
+            elif k == "dt":
+                dt_msg = (f"dt {v!r} -> {w!r}: the step cannot change on resume (scheme {old.numerics.scheme!r} "
+                          f"continues from the two levels of its history at the run's step {v!r}; a changed step "
+                          f"would need a restart of that history, which no scheme here does on resume)")
+            else:
+                label = {"cells": "mesh", "scheme": "scheme"}.get(k, what)
+                problems.append(f"{k} {v!r} -> {w!r} ({label})")
+    if dt_msg:
+        problems.append(dt_msg)
+    if problems:
+        raise ValueError(f"--resume {folder}: a resume continues the same run, so it cannot change: "
+                         f"{'; '.join(problems)}. Start a new run (--out NEW) for a different one")
+    n = int(data["n"])
+    t_ckpt = n * old.numerics.dt
+    t_series = _series_end(Path(folder))
+    t_last = max(t_ckpt, t_series)
+    if new.numerics.t_end < t_last - 1e-12:
+        raise ValueError(f"--resume {folder}: --t-end {new.numerics.t_end:g} is before the end of the run so far "
+                         f"(t = {t_last:g}, step {round(t_last / old.numerics.dt)}): a resume never shortens the "
+                         f"run; give --t-end >= {t_last:g}")
+    return changed
+
+
+def _series_end(folder: Path) -> float:
+    """The last time in folder/series.csv (0 if none)."""
+    path = folder / "series.csv"
+    if not path.exists():
+        return 0.0
+    last = 0.0
+    for ln in path.read_text().splitlines()[1:]:
+        try:
+            last = max(last, float(ln.split(",", 1)[0]))
+        except ValueError:
+            continue
+    return last

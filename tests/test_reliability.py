@@ -193,7 +193,9 @@ def test_tangled_mesh_stops_cleanly(tmp_path, monkeypatch):
     with pytest.raises(fvcell.RunError) as err:
         fvcell.run("paper-uniform", cells=300, t_end=0.1, out=out)
     msg = str(err.value)
-    assert "mesh inverted or degenerate cell" in msg or "mesh badly shaped cell" in msg, msg
+    # a swirl of 400 r^2 rad per unit time turns the outer cells by up to 0.4 rad in one step of 1e-3:
+    # the mesh-motion check stops it at step 1, before any cell tangles
+    assert "mesh motion too large at step 1, t = 0.001" in msg and "rotates by" in msg, msg
     n = int(load(out)[0]["n"])
     assert f"at step {n + 1}, t = {(n + 1) * 1e-3:.6g}" in msg, msg
     assert json.loads((out / "run.json").read_text())["status"] == "failed"
@@ -234,4 +236,5 @@ def test_sigkill_then_resume_equals_uninterrupted_run(tmp_path):
           f"(load columns abs {dload:.1e}), bitwise equal: {np.array_equal(a, b)}")
     assert diff <= 1e-12 and dload <= 1e-14
     info = json.loads((cut / "run.json").read_text())
-    assert info["status"] == "completed" and info["resumed"][0]["from_step"] % 25 == 0
+    assert info["status"] == "completed" and [sg["status"] for sg in info["segments"]] == ["interrupted", "completed"]
+    assert info["segments"][1]["from_step"] % 25 == 0 and info["segments"][1]["to_step"] == 400
