@@ -6,7 +6,6 @@ TOLERANCES for the measured numbers and the command that reproduces them.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 import pytest
@@ -120,33 +119,61 @@ def test_cli_parses_subcommands():
 
 
 # ---------------------------------------------------------------------------------------------
-# FV against FEM, small (about 1000 cells, dt 1e-3, t <= 0.25)
+# FV against FEM, small (about 2000 cells, dt 1e-3, t <= 0.25)
 
-# Measured max relative differences FV vs FEM over t in [0, 0.25] at target 1000 cells, dt 1e-3
-# (FV 1020 cells, FEM 1018 triangles), reproduced by
-#   python -m validation refine SCENE --mode space --cells 1000 --dt 1e-3 --levels 3 --t-end 0.25
-# (level 0 of that study; the same study shows the differences shrinking under mesh refinement):
-#   paper-uniform (total-stress): area 1.71e-4, actin_mass 1.84e-4
-#   paper-polarized:              area 1.33e-4, actin_mass 1.55e-2 (the discontinuous initial rho_a,
-#                                 sampled at cell centres by FV and at nodes by FEM: ~1.4e-2 at t = 0)
-# Tolerances are 3x the measured values.
+# Measured FV against FEM, t in [0, 0.25], dt 1e-3, load total-stress, at target 1000 / 2000 / 4000
+# cells (FV 1020 / 2020 / 3828 cells), each method's own error shrinking with the mesh
+# (python -m validation refine SCENE --mode space --cells 1000 --dt 1e-3 --levels 3 --t-end 0.25
+# gives the same runs; the numbers below are from those runs, issue 16):
+#   area growth g = A/A0 - 1, max_W |g_FV - g_FEM| / max_W |g_FEM|:
+#       paper-uniform   1.48e-2 / 7.2e-3 / 3.1e-3   (g(0.25) = 7.0e-3; FV's own change 2k -> 4k: 5.7e-3)
+#       paper-polarized 1.46e-2 / 8.5e-4 / 4.4e-3   (g(0.25) = 4.4e-3; the 2k value is a crossing)
+#   centroid displacement c(t) - c(0), max_W |dc_FV - dc_FEM| / |dc_FEM(0.25)|:
+#       paper-uniform   0.18 / 0.066 / 1.1e-3       (|dc| = 3.9e-6: the drift of the perturbed state)
+#       paper-polarized 2.6e-2 / 1.2e-2 / 1.0e-2    (|dc| = 4.2e-3: the migration)
+#   actin mass for t in [0.1, 0.25] (after the initial transient), max relative difference:
+#       paper-uniform   1.84e-4 / 5.4e-5 / 1.9e-5
+#       paper-polarized 1.40e-2 / 5.5e-3 / 3.0e-3   (first order: the discontinuous initial rho_a is
+#                                                    sampled at cell centres by FV and at nodes by FEM)
+# Tolerances at 2000 cells: growth 1 % of the growth (1.4x the uniform measurement), centroid 2 %
+# (polarized, 1.7x) and 20 % (uniform drift, 3x) of the FEM displacement, actin mass 1e-4 (1.9x) and
+# 8e-3 (1.45x). At 1000 cells the growth differs by 1.5 %, within the methods' own errors, so
+# the 1 % bound needs 2000 cells.
 TOLERANCES = {
-    "paper-uniform": {"area": 3 * 1.71e-4, "actin_mass": 3 * 1.84e-4},
-    "paper-polarized": {"area": 3 * 1.33e-4, "actin_mass": 3 * 1.55e-2},
+    "paper-uniform": {"growth": 1e-2, "centroid": 0.2, "actin_mass": 1e-4},
+    "paper-polarized": {"growth": 1e-2, "centroid": 2e-2, "actin_mass": 8e-3},
 }
+
+
+def displacement(series):
+    c = cmp.centroid(series)
+    return c - c[0]
 
 
 @pytest.mark.parametrize("scene", ["paper-uniform", "paper-polarized"])
 def test_fv_matches_fem_small(scene, tmp_path):
-    p = Parameters().with_overrides({"cells": 1000, "dt": 1e-3, "t_end": 0.25, "load": "total-stress"})
+    """FV against FEM at 2000 cells to t = 0.25: area growth relative to itself, the centroid
+    displacement (the migration of the half-disk cell, the drift of the near-uniform one), and the
+    actin mass after t = 0.1, each within a tolerance from the measurements above (TOLERANCES)."""
+    p = Parameters().with_overrides({"cells": 2000, "dt": 1e-3, "t_end": 0.25, "load": "total-stress"})
     c = cmp.compare(scene, p, (0.0, 0.25))
-    md = cmp.write_report(c, tmp_path, "small", "python -m validation compare ...")
-    text = md.read_text()
-    assert (tmp_path / "small.png").stat().st_size > 10_000 and "![" in text
-    assert f"| area (relative) | {cmp.fmt(c.diffs['area'].value)} |" in text
     assert len(c.t) == 251 and c.t[-1] == pytest.approx(0.25)
-    for q, tol in TOLERANCES[scene].items():
-        assert c.diffs[q].value < tol, (q, c.diffs[q])
+    fv, fem = c.fv.series, c.fem.series
+    tol = TOLERANCES[scene]
+    growth = c.diffs["area_growth"].value
+    dfv, dfe = displacement(fv), displacement(fem)
+    cen = float(np.linalg.norm(dfv - dfe, axis=1).max() / np.linalg.norm(dfe[-1]))
+    late = np.asarray(c.t) >= 0.1 - 1e-9
+    mass = float(np.max(np.abs(np.asarray(fv["actin_mass"])[late] / np.asarray(fem["actin_mass"])[late] - 1)))
+    print(f"\n{scene}: growth {fv['area'][-1] / fv['area'][0] - 1:.4e} vs {fem['area'][-1] / fem['area'][0] - 1:.4e} "
+          f"(diff/growth {growth:.2e}); displacement {np.linalg.norm(dfv[-1]):.4e} vs {np.linalg.norm(dfe[-1]):.4e} "
+          f"(diff {cen:.2e}); actin mass t >= 0.1 {mass:.2e}")
+    assert growth <= tol["growth"]
+    assert cen <= tol["centroid"]
+    assert mass <= tol["actin_mass"]
+    if scene == "paper-polarized":
+        assert dfv[-1, 0] > 4e-3 and dfe[-1, 0] > 4e-3   # both migrate toward +x
     for m in ("fv", "fem"):
         assert c.drift[m] < 1e-12, (m, c.drift[m])
-    assert math.isfinite(c.diffs["centroid"].value)
+    md = cmp.write_report(c, tmp_path, "small", "python -m validation compare ...")
+    assert (tmp_path / "small.png").stat().st_size > 10_000 and "![" in md.read_text()
