@@ -133,8 +133,16 @@ def test_total_stress_is_balanced_and_bordered_system_holds():
         if load == "total-stress":
             assert np.abs(v.net_force).max() <= 1e-14 * scale and abs(v.net_torque) <= 1e-14 * scale
             assert np.abs(v.multiplier[:2]).max() <= 1e-15 * scale
-        else:  # the half-disk actin pulls the paper's load to +x
-            assert v.net_force[0] > 0.05
+        else:  # the paper's load has net force ∮ f n ds (the half-disk actin pulls it to +x, ≈ 2 η2):
+            # measured against the exact circle integral of the initial fields (2e5 points):
+            # relative 2.8e-3 / 1.3e-3 / 5.7e-4 / 2.9e-4 at 1k / 2.5k / 5k / 10k (first order: ρa
+            # jumps at x = 0 on the boundary); bound 2x the 2.5k measurement
+            th = np.linspace(0, 2 * np.pi, 200001)[:-1]
+            cx, cy = np.cos(th), np.sin(th)
+            s, ini, m = get_scene("paper-polarized"), Initial(), Model()
+            f = m.eta2 * s.rho_a0(cx, cy, ini) - m.eta1 * s.rho_m0(cx, cy, ini)
+            exact = 2 * np.pi * np.array([np.mean(f * cx), np.mean(f * cy)])
+            assert np.abs(v.net_force - exact).max() <= 2.5e-3 * np.abs(exact).max()
 
 
 def test_friction_has_no_constraints_and_tends_to_the_frictionless_solution():
@@ -155,7 +163,10 @@ def test_friction_has_no_constraints_and_tends_to_the_frictionless_solution():
         print(f"\nxi = {xi:g}: mean velocity {drift}, F/(xi|Ω|) = {v.net_force / (xi * g.volumes.sum())}, "
               f"|Π β_xi − β_0|/|β_0| = {errs[-1]:.2e}")
         assert np.all(v.multiplier == 0) and v.residual <= 1e-9  # relative residual grows like 1/xi
-        assert np.allclose(drift, v.net_force / (xi * g.volumes.sum()), rtol=0.05)
+        # 1ᵀK = 0 exactly, so Σ V ξ β = F: an identity (measured 1.6e-13 / 1.3e-12 / 4.0e-12 relative to max|F|/(ξ|Ω|)
+        # at ξ = 1e-1 / 1e-2 / 1e-3, the solver's residual growing like 1/ξ), not a 5 % estimate
+        pred = v.net_force / (xi * g.volumes.sum())
+        assert np.abs(drift - pred).max() <= 1e-10 * np.abs(pred).max()
     assert errs[0] > 5 * errs[1] > 25 * errs[2] and errs[2] <= 1e-3
 
 
