@@ -204,5 +204,15 @@ def test_stale_fipy_term_after_move_is_wrong_and_rebuilt_term_is_right():
     u.value = np.asarray(mesh.x) ** 2
     stale = np.asarray(term.justResidualVector(var=u))
     fresh = np.asarray(DiffusionTerm(1.0).justResidualVector(var=u))
-    print(f"\nstale vs fresh residual differ by {np.max(np.abs(stale - fresh)):.2e}")
-    assert np.max(np.abs(stale - fresh)) > 1e-3 * np.max(np.abs(fresh))
+    # what each one is, exactly: the stale term is the old mesh's operator applied to the new values,
+    # the rebuilt one is the operator of a mesh built afresh at the moved points
+    old_mesh = FVMesh(d.points, topo.triangles)
+    on_old = np.asarray(DiffusionTerm(1.0).justResidualVector(var=CellVariable(mesh=old_mesh, value=np.asarray(u.value))))
+    new_mesh = FVMesh(d.points * [2.0, 1.0], topo.triangles)
+    on_new = np.asarray(DiffusionTerm(1.0).justResidualVector(var=CellVariable(mesh=new_mesh, value=np.asarray(new_mesh.x) ** 2)))
+    scale = np.max(np.abs(fresh))
+    print(f"\nstale vs fresh residual differ by {np.max(np.abs(stale - fresh)):.2e}; stale vs old-mesh operator "
+          f"{np.max(np.abs(stale - on_old)):.1e}, fresh vs new mesh {np.max(np.abs(fresh - on_new)):.1e} (scale {scale:.2e})")
+    assert np.max(np.abs(stale - on_old)) <= 1e-12 * scale
+    assert np.max(np.abs(fresh - on_new)) <= 1e-12 * scale
+    assert np.max(np.abs(stale - fresh)) > 1e-3 * scale
