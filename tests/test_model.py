@@ -13,6 +13,18 @@ from fvcell.diagnostics import COLUMNS
 
 SMALL = dict(cells=1000, t_end=0.3, dt=1e-3)
 
+# The FEM reference (validation.reference) at the same settings (1000 cells, dt 1e-3, t = 0.3), measured
+# with validation.compare.run_method("fem", scene, scene_params(scene, Parameters().with_overrides(
+# dict(SMALL, **overrides)))). FV against FEM at these settings: area growth 0.054 % / 1.47 % / 1.07 %
+# (rho_tot = 5 / 10 / 16), 1.12 % (polarized), 0.51 % (paper-weak-form, rho_tot = 5); the polarized
+# centroid 2.7 %. The FV-FEM growth difference at 1000 cells is the methods' own discretisation error
+# (1.5 % at 1k, 0.7 % at 2k, 0.3 % at 4k: tests/test_compare.py), so the bounds are 3 % (growth) and
+# 5 % (centroid), about 2x the largest measurement.
+FEM_GROWTH = {5.0: -5.66503e-03, 10.0: 8.41512e-03, 16.0: 2.26679e-02, "polarized": 5.48456e-03,
+              "weak-5": 6.03957e-04}
+FEM_CENTROID_X = 4.92325e-03
+GROWTH_TOL, CENTROID_TOL = 3e-2, 5e-2
+
 
 @pytest.fixture(scope="module")
 def uniform_runs():
@@ -30,6 +42,8 @@ def test_area_grows_for_10_more_for_16_and_shrinks_for_5(uniform_runs):
     assert g[5.0] < -1e-3
     assert g[10.0] > 1e-3
     assert g[16.0] > 1.5 * g[10.0]
+    for rt, v in g.items():  # and by how much: the FEM reference's growth at the same size
+        assert abs(v / FEM_GROWTH[rt] - 1) <= GROWTH_TOL, (rt, v, FEM_GROWTH[rt])
 
 
 def test_myosin_mass_conserved_in_full_model(uniform_runs):
@@ -51,12 +65,15 @@ def test_polarized_cell_moves_toward_actin_rich_side_while_growing():
     assert s["centroid_x"][-1] > 1e-3
     assert np.all(np.diff(s["centroid_x"][10:]) > 0)
     assert growth(r) > 0
+    assert abs(s["centroid_x"][-1] / FEM_CENTROID_X - 1) <= CENTROID_TOL
+    assert abs(growth(r) / FEM_GROWTH["polarized"] - 1) <= GROWTH_TOL
 
 
 def test_paper_weak_form_does_not_shrink_at_rho_tot_5():
     r = fvcell.run("paper-uniform", rho_tot=5.0, load="paper-weak-form", **SMALL)
     print(f"\npaper-weak-form rho_tot=5: area {growth(r):+.3%}")
     assert growth(r) > 0  # D1: with the paper's literal weak form a uniform cell cannot shrink
+    assert abs(growth(r) / FEM_GROWTH["weak-5"] - 1) <= GROWTH_TOL
 
 
 def test_run_writes_every_output(tmp_path):

@@ -123,9 +123,14 @@ def test_second_order_in_time_on_uniform_kinetics(scheme):
 
 
 def test_stiff_scheme_conserves_myosin_and_stays_positive():
+    """sbdf2-stiff at 4e-3 (2.3x sbdf2's limit), rho_tot = 16, t <= 0.2: sane, and accurate against
+    sbdf2 at 1e-3: area 1.9e-4, actin mass (t >= 0.1) 3.5e-5 measured; bounds 2x."""
     s, err = run(scheme="sbdf2-stiff", dt=4e-3, t_end=0.2, rho_tot=16.0)
     assert err is None
     assert_sane(s)
+    ref = ref_series(16.0)
+    assert rel_error(s, ref, "area") < 4e-4
+    assert rel_error(s, ref, "actin_mass", t_from=0.1) < 7e-5
 
 
 # --- step limits for rho_tot = 5, 10, 16 under both schemes -----------------------------------
@@ -155,8 +160,11 @@ def stable_errors(scheme, tau, rho_tot):
 
 @pytest.mark.parametrize("rho_tot", RHO)
 def test_paper_scheme_inside_its_limit_is_stable_and_accurate(rho_tot):
+    """0.8x the D7 limit against sbdf2 at 1e-3: measured area 7.6e-6 / 5.1e-6 / 8.8e-6 and actin mass
+    (t >= 0.1) 3.1e-7 / 5.3e-6 / 1.8e-6 at rho_tot = 5 / 10 / 16; bounds 2e-5 and 1.5e-5 (the
+    previous 2e-4 and 1e-3 were 20x and 200x the measurements)."""
     area, mass = stable_errors("sbdf2", tau_near(0.8 * PREDICTED[("sbdf2", rho_tot)][0], T_LIMIT), rho_tot)
-    assert area < 2e-4 and mass < 1e-3
+    assert area < 2e-5 and mass < 1.5e-5
 
 
 @pytest.mark.parametrize("rho_tot", RHO)
@@ -224,18 +232,22 @@ def test_period_two_check_lets_a_decaying_transient_pass():
     assert rel_error(s, ref_series(5.0), "area") < 1e-3
 
 
-STIFF_MASS_BOUND = {1.0: 1e-3, 6.0: 5e-2}
+STIFF_AREA_BOUND = {1.0: 1.5e-4, 6.0: 1e-3}
+STIFF_MASS_BOUND = {1.0: 5e-5, 6.0: 3e-2}
 
 
 @pytest.mark.parametrize("factor", [1.0, 6.0])
 @pytest.mark.parametrize("rho_tot", RHO)
 def test_stiff_scheme_at_and_beyond_the_paper_limit(rho_tot, factor):
-    """sbdf2-stiff at 1x and 6x sbdf2's predicted limit: stable, area within 1e-3 of the reference;
-    actin mass after the initial transient (t >= 0.1) within 1e-3 at 1x and 5e-2 at 6x (measured:
-    up to 2.4e-2 at rho_tot = 10, tau = 2.1e-2, a damped ringing of the big steps after the
-    transient; the first version of this test asked 2e-2 at 6x and failed there)."""
+    """sbdf2-stiff at 1x and 6x sbdf2's predicted limit against sbdf2 at 1e-3. Measured at
+    rho_tot = 5 / 10 / 16: area 5.0e-5 / 2.3e-5 / 6.1e-5 (1x), 5.9e-4 / 1.9e-4 / 5.5e-4 (6x); actin
+    mass after the initial transient (t >= 0.1) 2.7e-6 / 1.8e-5 / 1.1e-5 (1x), 5.5e-3 / 2.4e-2 /
+    2.3e-4 (6x). Bounds: area 1.5e-4 (1x) and 1e-3 (6x); mass 5e-5 (1x, was 1e-3) and 3e-2 (6x).
+    The 6x mass bound cannot be the first version's 2e-2: at rho_tot = 10, tau = 2.1e-2 the big steps
+    ring (damped) after the transient and the mass error is 2.4e-2; the code does not meet 2e-2
+    there, and the bound is 1.25x that measurement, not wider."""
     area, mass = stable_errors("sbdf2-stiff", tau_near(factor * PREDICTED[("sbdf2", rho_tot)][0], T_LIMIT), rho_tot)
-    assert area < 1e-3 and mass < STIFF_MASS_BOUND[factor]
+    assert area < STIFF_AREA_BOUND[factor] and mass < STIFF_MASS_BOUND[factor]
 
 
 # --- rho_tot = 16 for a long run ------------------------------------------------------------
@@ -243,7 +255,7 @@ def test_stiff_scheme_at_and_beyond_the_paper_limit(rho_tot, factor):
 @pytest.mark.parametrize("t_end", [1.0, pytest.param(8.0, marks=pytest.mark.slow)])
 def test_rho_tot_16_long_run(t_end):
     """The stiff scheme at 4e-3 (2.3x sbdf2's limit) against sbdf2 at 1e-3: both stable, areas within
-    2e-3, the cell grows; mesh quality tracked."""
+    4e-4 (measured 1.9e-4 at T = 1; was 2e-3), the cell grows; mesh quality tracked."""
     ref, err = run(dt=1e-3, t_end=t_end, rho_tot=16.0)
     assert err is None, err
     s, err = run(scheme="sbdf2-stiff", dt=4e-3, t_end=t_end, rho_tot=16.0)
@@ -256,7 +268,7 @@ def test_rho_tot_16_long_run(t_end):
     print(f"\nrho_tot=16 T={t_end:g}: area {ref['area'][0]:.4f} -> {ref['area'][-1]:.4f}, stiff vs sbdf2 {e:.1e}, "
           f"min quality {ref['min_quality'][0]:.3f} -> {ref['min_quality'].min():.3f}")
     assert ref["area"][-1] > 1.01 * ref["area"][0]
-    assert e < 2e-3
+    assert e < 4e-4
     assert ref["min_quality"].min() > 0.5 * ref["min_quality"][0]
 
 
@@ -272,9 +284,10 @@ def fem(scene, **over):
 
 def test_contraction_eta1_x10_shrinks_and_matches_fem():
     """eta1 = 0.2: the cell shrinks by ~16 % by t = 1 and the mesh compresses uniformly. fvcell (both
-    schemes) within 3e-2 of the FEM reference on a mesh of the same size (~300 cells; the same
-    comparison without the strong contraction gives 1.4e-2: this is fvcell's coarse-mesh error, see
-    test_coarse_mesh_300_cells), and the two schemes within 1e-4 of each other."""
+    schemes) within 2.5e-2 of the FEM reference on a mesh of the same size (~300 cells, measured
+    1.8e-2; the same comparison without the strong contraction gives 1.4e-2: this is fvcell's
+    coarse-mesh error, see test_coarse_mesh_300_cells), and the two schemes within 1e-4 of each
+    other (measured 8.4e-5)."""
     s, err = run(dt=2e-3, t_end=1.0, eta1=0.2)
     assert err is None, err
     st, err = run(scheme="sbdf2-stiff", dt=1e-2, t_end=1.0, eta1=0.2)
@@ -288,14 +301,15 @@ def test_contraction_eta1_x10_shrinks_and_matches_fem():
     print(f"\neta1 x10: area {s['area'][0]:.4f} -> {s['area'][-1]:.4f} (FEM {f['area'][-1]:.4f}); fvcell vs FEM "
           f"{e_fem:.1e}; stiff 1e-2 vs sbdf2 2e-3 {e_st:.1e}; min quality {s['min_quality'].min():.3f}")
     assert s["area"][-1] < 0.9 * s["area"][0]
-    assert e_fem < 3e-2 and e_st < 1e-4
+    assert e_fem < 2.5e-2 and e_st < 1e-4
 
 
 def test_contraction_eta1_x50_collapse_stops_with_a_clear_error(tmp_path):
     """eta1 = 1.0: the area shrinks at a nearly constant rate and reaches zero near t = 1.05 (a
     finite-time collapse of the model: rho_m ~ 1/area). fvcell must stop with a clear mesh error
     (step, time) near the collapse, not earlier and not with garbage before it; the FEM reference
-    collapses at about the same time; up to t = 0.9 the areas agree within 3e-2 of the initial area."""
+    collapses at about the same time (measured 1.046 and 1.068); up to t = 0.9 the areas agree within
+    2.5e-2 of the initial area (measured 1.7e-2)."""
     with pytest.raises(fvcell.RunError) as info:
         fvcell.run("paper-uniform", cells=CELLS, t_end=1.2, dt=1e-3, eta1=1.0, out=tmp_path, figures=False,
                    output_every=10_000)
@@ -316,17 +330,20 @@ def test_contraction_eta1_x50_collapse_stops_with_a_clear_error(tmp_path):
           f"{sub['area'][0]:.3f} -> {sub['area'][-1]:.3f} at t = 0.9, |fvcell - FEM| / A0 {e:.1e}; rho_m grows as 1/area")
     assert 0.95 <= t_fail <= 1.1 and abs(t_fail - t_fem) < 0.05
     assert_sane(sub)
-    assert e < 3e-2
+    assert e < 2.5e-2
 
 
 # --- the discontinuous half-disk start ---------------------------------------------------------
 
 def test_half_disk_start_both_schemes():
     """paper-polarized (rho_a jumps from 0 to 1 across x = 0): sbdf2 at 2e-3 and sbdf2-stiff at 4e-3
-    stay non-negative (stepper check), stable, within 1e-4 in area of sbdf2 at 1e-3, and move to +x;
-    sbdf2 at 4e-3 stops at once with a clear negative-concentration error."""
+    stay non-negative (stepper check), stable, and follow sbdf2 at 1e-3: area (measured 7.1e-6 /
+    5.9e-5; bounds 2e-5 / 1e-4) and the centroid's migration to +x (max |x_c - x_c,ref| over the run
+    relative to x_c,ref(T) = 6.0e-3: measured 4.9e-4 / 6.2e-3; bounds 1e-3 / 1.2e-2; was only
+    "moves by more than 1e-3"). sbdf2 at 4e-3 stops at once with a clear negative-concentration error."""
     ref, err = run("paper-polarized", dt=1e-3)
     assert err is None, err
+    bounds = {"sbdf2": (2e-5, 1e-3), "sbdf2-stiff": (1e-4, 1.2e-2)}
     for scheme, dt in (("sbdf2", 2e-3), ("sbdf2-stiff", 4e-3)):
         s, err = run("paper-polarized", scheme=scheme, dt=dt)
         assert err is None, err
@@ -334,8 +351,9 @@ def test_half_disk_start_both_schemes():
         a = assess(s, ref)
         print(f"\npolarized {scheme} dt={dt:g}: {a['reason']}, area error {a['area_error']:.1e}, "
               f"centroid x {s['centroid_x'][-1]:.4f}")
-        assert a["stable"] and a["area_error"] < 1e-4
-        assert s["centroid_x"][-1] > s["centroid_x"][0] + 1e-3
+        cx = np.max(np.abs(s["centroid_x"] - np.interp(s["t"], ref["t"], ref["centroid_x"]))) / ref["centroid_x"][-1]
+        assert a["stable"] and a["area_error"] < bounds[scheme][0]
+        assert ref["centroid_x"][-1] > 5e-3 and cx < bounds[scheme][1]
     s, err = run("paper-polarized", dt=4e-3)
     print(f"polarized sbdf2 dt=4e-3: {err}")
     assert_clear_error(err)
@@ -346,10 +364,12 @@ def test_half_disk_start_both_schemes():
 
 @pytest.mark.parametrize("scheme,dt", [("sbdf2", 2e-3), ("sbdf2-stiff", 1e-2)])
 def test_coarse_mesh_300_cells(scheme, dt):
-    """~300 cells to T = 1: stable, and within 2.5e-2 (area) and 3e-2 (actin mass, t >= 0.1) of the
-    FEM reference at ~1200 cells (which agrees with fvcell at 1200 cells to 3e-4). This is where
-    fvcell is weakest: the area is ~1.7 % low at T = 1, i.e. the area *growth* is about half the
-    converged one (the FEM at 300 cells: 0.3 % low). The first version asked 1e-2 and failed."""
+    """~300 cells to T = 1: stable, and within 2e-2 (area) and 2.5e-2 (actin mass, t >= 0.1) of the
+    FEM reference at ~1200 cells (which agrees with fvcell at 1200 cells to 3e-4); measured 1.6e-2 and
+    2.0e-2 for both schemes (bounds 1.25x; they were 2.5e-2 and 3e-2). This is where fvcell is
+    weakest: the area is ~1.6 % low at T = 1, i.e. the area *growth* is about half the converged one
+    (0.51x; the FEM at 300 cells: 0.3 % low). The first version asked 1e-2 and failed: the code does
+    not meet 1e-2 at 300 cells."""
     s, err = run(scheme=scheme, dt=dt, t_end=1.0)
     assert err is None, err
     assert_sane(s)
@@ -364,7 +384,7 @@ def test_coarse_mesh_300_cells(scheme, dt):
           f"{growth:.2f} x the reference's, min quality {s['min_quality'].min():.3f}")
     assert assess(s)["stable"]
     assert s["area"][-1] > s["area"][0]
-    assert ea < 2.5e-2 and em < 3e-2
+    assert ea < 2e-2 and em < 2.5e-2
 
 
 # --- a long run with the mesh quality tracked ---------------------------------------------------
