@@ -1,0 +1,262 @@
+"""Mutation check (issue 16): break the numerics in small, plausible ways, one at a time, in a scratch
+copy of the repository, run a fast subset of the default tests against each, and report which test
+caught it. Every mutation must be caught; a snippet that no longer applies is a failure of the check
+("did not apply"), never skipped.
+
+    nice -n 10 python benchmarks/mutations.py                 # copy of the working tree
+    python benchmarks/mutations.py --source HEAD              # copy of the last commit (git archive)
+    python benchmarks/mutations.py --only issue-k3 geometry-cross-sign --timeout 300
+
+Writes docs/mutations.md (the committed report) and results/mutations.json (git-ignored). Exit
+status 1 if any mutation was not caught, did not apply, or the unmutated baseline fails.
+
+The copy never touches the live tree: the working tree (or HEAD) is copied to a temporary folder, each
+mutation rewrites one file there and restores it afterwards, and pytest runs in the copy with
+PYTHONPATH pointing at it (which takes precedence over the editable install). Tests run in the
+order of TESTS with -x, so the test named is the first of the subset that fails.
+
+Mutations are data (MUTATIONS): id, file, the exact old snippet (it must occur exactly once), the new
+snippet, and what it means. They are written against the numerics as of commit 45de28d (plus the
+issue-16 tests); when the code is rewritten, update the snippets that stop applying.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Mutation:
+    id: str
+    file: str
+    old: str
+    new: str
+    description: str
+
+
+MUTATIONS = [
+    # --- the audit's table (issue 16) ---------------------------------------------------------
+    Mutation("issue-gamma-left", "fvcell/transport.py",
+             "return 0.5 * (u[topo.left] + u[r])", "return u[topo.left] + 0.0 * u[r]",
+             "myosin Γ face value taken from the left cell instead of the two cells' mean (transport.face_average)"),
+    Mutation("issue-diffusivity-half", "fvcell/kinetics.py",
+             "return 1.0 / (1.0 + model.a * np.asarray(rho_a, float))",
+             "return 1.0 / (1.0 + 0.5 * model.a * np.asarray(rho_a, float))",
+             "myosin diffusivity 1/(1 + aρa) changed to 1/(1 + 0.5aρa) (kinetics.myosin_diffusivity)"),
+    Mutation("issue-paper-boundary-cell", "fvcell/force_balance.py",
+             "ff[bnd] = 0.5 * (fv[geom.a[bnd]] + fv[geom.b[bnd]])", "ff[bnd] = f[topo.left[bnd]]",
+             "paper-weak-form boundary face value of f taken from the cell instead of interpolated (force_balance.loads)"),
+    Mutation("issue-active-one-sided", "fvcell/force_balance.py",
+             "ff[interior] = 0.5 * (f[topo.left[interior]] + f[topo.right[interior]])",
+             "ff[interior] = f[topo.left[interior]]",
+             "interior face value of the active stress taken one-sided (force_balance.loads)"),
+    Mutation("issue-centre-weights", "fvcell/geometry.py",
+             "cen = points[tri].mean(1)",
+             "cen = 0.4 * points[tri[:, 0]] + 0.3 * points[tri[:, 1]] + 0.3 * points[tri[:, 2]]",
+             "cell centres moved off the centroid, weights (0.4, 0.3, 0.3) (geometry.geometry)"),
+    Mutation("issue-stiff-first-order", "fvcell/schemes.py",
+             'SBDF2_STIFF = Scheme("sbdf2-stiff", (1.5, -2.0, 0.5), (0.0, 0.0), 2, "decay+nonlocal", (2.0, -1.0), "be-stiff")',
+             'SBDF2_STIFF = Scheme("sbdf2-stiff", (1.5, -2.0, 0.5), (0.0, 0.0), 2, "decay+nonlocal", (1.0, 0.0), "be-stiff")',
+             "sbdf2-stiff extrapolation of g* made first order, ρaⁿ instead of 2ρaⁿ − ρaⁿ⁻¹ (schemes)"),
+    Mutation("issue-k3", "fvcell/kinetics.py",
+             "return (model.k3 * rho_a**2 / (1 + rho_a**2) + model.k4) * rho_cyt_value - model.e * rho_a",
+             "return (1.01 * model.k3 * rho_a**2 / (1 + rho_a**2) + model.k4) * rho_cyt_value - model.e * rho_a",
+             "k3 scaled by 1.01 in the actin reaction (kinetics.reaction)"),
+    # --- one or more per numerics module -----------------------------------------------------
+    Mutation("geometry-cross-sign", "fvcell/geometry.py",
+             "gn = np.bincount(pat.gn[0], -et[f] / en[f] * term, len(pat.gn[1]))",
+             "gn = np.bincount(pat.gn[0], et[f] / en[f] * term, len(pat.gn[1]))",
+             "sign of the non-orthogonal (cross-diffusion) correction of the face gradient flipped (geometry)"),
+    Mutation("geometry-interp-unweighted", "fvcell/geometry.py",
+             "w = 1.0 / np.sum(dx * dx, 1)\n    basis", "w = 1.0 / np.sqrt(np.sum(dx * dx, 1))\n    basis",
+             "vertex interpolation weights 1/|x_c − x_v| instead of 1/|x_c − x_v|² (geometry.interpolation; still linear-exact)"),
+    Mutation("transport-no-lengths", "fvcell/transport.py",
+             "return (g.C @ sp.diags(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()",
+             "return (g.C @ sp.diags(np.asarray(gamma_face) * np.mean(g.lengths)) @ g.Gn).tocsr()",
+             "diffusive flux with the mean face length instead of each face's |f| (transport.diffusion_matrix)"),
+    Mutation("transport-decay-half", "fvcell/transport.py",
+             "A0 = (sp.diags(scheme.c[0] * V / dt + model.e * V) - diffusion_matrix(g, gamma_face)).tocsr()",
+             "A0 = (sp.diags(scheme.c[0] * V / dt + 0.5 * model.e * V) - diffusion_matrix(g, gamma_face)).tocsr()",
+             "implicit actin decay with e/2 (transport.solve_actin, the decay and stiff schemes)"),
+    Mutation("force-balance-eta1-sign", "fvcell/force_balance.py",
+             "- model.eta1 * np.asarray(rho_m, float)", "+ model.eta1 * np.asarray(rho_m, float)",
+             "sign of the myosin contractility in f = δη2ρa − η1ρm flipped (force_balance.active_stress)"),
+    Mutation("force-balance-no-split", "fvcell/force_balance.py",
+             "w = split_weights(topo, geom, np.zeros(nc) if delta is None else delta)[0]",
+             "w = split_weights(topo, geom, np.zeros(nc))[0]",
+             "interface vertices of δ no longer interpolated side by side (force_balance._solve_load)"),
+    Mutation("force-balance-no-rotation-multiplier", "fvcell/force_balance.py",
+             "lam_r = float(u1 @ u2 / (u2 @ u2))", "lam_r = 0.0",
+             "the rotational multiplier λrot of the bordered solve dropped (force_balance._solve_load)"),
+    Mutation("kinetics-area-pi", "fvcell/kinetics.py",
+             "return (rho_tot - actin_mass) / area", "return (rho_tot - actin_mass) / np.pi",
+             "ρcyt divided by π instead of the current area |Ω| (kinetics.rho_cyt)"),
+    Mutation("schemes-sbdf2-reaction-first-order", "fvcell/schemes.py",
+             'SBDF2 = Scheme("sbdf2", (1.5, -2.0, 0.5), (2.0, -1.0), 2)',
+             'SBDF2 = Scheme("sbdf2", (1.5, -2.0, 0.5), (1.0, 0.0), 2)',
+             "2-SBDF reaction not extrapolated (Rⁿ instead of 2Rⁿ − Rⁿ⁻¹) (schemes)"),
+    Mutation("schemes-feedback-no-k4", "fvcell/schemes.py",
+             "return model.k3 * rho_a**2 / (1 + rho_a**2) + model.k4",
+             "return model.k3 * rho_a**2 / (1 + rho_a**2)",
+             "k4 dropped from the feedback g(ρa) of the decay / stiff schemes (schemes.feedback)"),
+    Mutation("stepper-myosin-gamma-from-rho-m", "fvcell/stepper.py",
+             "gam_m = transport.face_average(self.topo, myosin_diffusivity(lev.rho_a, m))",
+             "gam_m = transport.face_average(self.topo, myosin_diffusivity(lev.rho_m, m))",
+             "myosin diffusivity evaluated from ρm instead of ρa (stepper)"),
+    Mutation("stepper-new-volumes", "fvcell/stepper.py",
+             "V = lev.geom.volumes\n            Ra = scheme.history", "V = g.volumes\n            Ra = scheme.history",
+             "level-n masses Vρ taken with the new mesh's volumes (stepper)"),
+    Mutation("motion-advance-scaled", "fvcell/motion.py",
+             "return points + dt * vertex_velocity_value", "return points + 1.01 * dt * vertex_velocity_value",
+             "mesh update x + 1.01 τ v instead of x + τ v (motion.advance)"),
+    Mutation("mesh-ring-off-l", "fvcell/mesh.py",
+             "rows = [(nb, 1.0, 0.0), (nl, l, np.pi / nl)]", "rows = [(nb, 1.0, 0.0), (nl, 0.99 * l, np.pi / nl)]",
+             "the periphery ring of vertices at r = 0.99 l instead of l (mesh.disk_mesh)"),
+]
+
+# The fast subset, in the order it runs (-x: the first failure names the catching test). About
+# 4 minutes unmutated on 2 shared cores; a caught mutation usually stops within seconds.
+TESTS = [
+    "tests/test_manufactured.py",
+    "tests/test_force_balance.py",
+    "tests/test_transport.py",
+    "tests/test_stability.py::test_sherman_morrison_solve_equals_the_dense_solve",
+    "tests/test_stability.py::test_second_order_in_time_on_uniform_kinetics",
+    "tests/test_stability.py::test_paper_scheme_inside_its_limit_is_stable_and_accurate",
+    "tests/test_compare.py::test_fv_matches_fem_small",
+    "tests/test_model.py::test_area_grows_for_10_more_for_16_and_shrinks_for_5",
+    "tests/test_model.py::test_polarized_cell_moves_toward_actin_rich_side_while_growing",
+    "fvcell",   # doctests
+]
+
+IGNORE = shutil.ignore_patterns(".git", "results", "runs", "__pycache__", "*.egg-info", ".pytest_cache",
+                                ".ipynb_checkpoints", "*.vtu", "*.pvd")
+
+
+def make_copy(source: str, dest: Path) -> str:
+    """Copy the working tree (source="worktree") or a commit (git archive) to dest; returns a label."""
+    if source == "worktree":
+        shutil.copytree(ROOT, dest, ignore=IGNORE, dirs_exist_ok=True)
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+        return f"working tree at {head}" + (" with uncommitted changes" if dirty else "")
+    dest.mkdir(parents=True, exist_ok=True)
+    archive = subprocess.run(["git", "archive", source], cwd=ROOT, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    rev = subprocess.run(["git", "rev-parse", "--short", source], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    return f"commit {rev} ({source})"
+
+
+FAILED = re.compile(r"^(FAILED|ERROR) (\S+)", re.M)
+
+
+def run_tests(copy: Path, tests, timeout: float) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"returncode": None, "failed": None, "seconds": time.perf_counter() - t0, "tail": "timeout"}
+    m = FAILED.search(p.stdout)
+    tail = "\n".join(p.stdout.strip().splitlines()[-3:])
+    return {"returncode": p.returncode, "failed": m.group(2) if m else None, "seconds": time.perf_counter() - t0,
+            "tail": tail}
+
+
+def check(mutations, copy: Path, tests, timeout: float, log=print) -> list:
+    rows = []
+    for mu in mutations:
+        path = copy / mu.file
+        text = path.read_text()
+        n = text.count(mu.old)
+        if n != 1:
+            rows.append(dict(asdict(mu), status="did not apply", caught_by=None, seconds=0.0,
+                             detail=f"old snippet found {n} times"))
+            log(f"{mu.id}: DID NOT APPLY (old snippet found {n} times)")
+            continue
+        try:
+            path.write_text(text.replace(mu.old, mu.new))
+            r = run_tests(copy, tests, timeout)
+        finally:
+            path.write_text(text)
+        if r["returncode"] is None:
+            status = "timeout"
+        elif r["returncode"] == 0:
+            status = "NOT CAUGHT"
+        else:
+            status = "caught"
+        rows.append(dict(asdict(mu), status=status, caught_by=r["failed"], seconds=round(r["seconds"], 1),
+                         detail=r["tail"]))
+        log(f"{mu.id}: {status} by {r['failed']} ({r['seconds']:.0f} s)")
+    return rows
+
+
+def write_report(rows, baseline, label, tests, out_md: Path, out_json: Path, command: str):
+    ok = baseline["returncode"] == 0 and all(r["status"] == "caught" for r in rows)
+    out_json.parent.mkdir(parents=True, exist_ok=True)
+    out_json.write_text(json.dumps({"source": label, "tests": tests, "baseline": baseline, "mutations": rows,
+                                    "all_caught": ok}, indent=1))
+    lines = ["# Mutation check", "",
+             f"Regenerate with `{command}` (benchmarks/mutations.py; issue 16). Source: {label}; "
+             f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.", "",
+             "Each mutation is applied alone to a scratch copy; the fast subset below runs with `pytest -x`, so "
+             "the test named is the first in the subset's order that fails. Every mutation must be caught; "
+             "\"did not apply\" (the snippet is no longer in the code) is a failure of the check.", "",
+             f"Unmutated baseline: {'passes' if baseline['returncode'] == 0 else 'FAILS: ' + str(baseline['failed'])} "
+             f"({baseline['seconds']:.0f} s).", "",
+             f"Result: **{'every mutation caught' if ok else 'NOT every mutation caught'}** "
+             f"({sum(r['status'] == 'caught' for r in rows)} of {len(rows)}).", "",
+             "| id | file | mutation | status | caught by | s |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['id']} | `{r['file']}` | {r['description']} | {r['status']} | "
+                     f"{'`' + r['caught_by'] + '`' if r['caught_by'] else '-'} | {r['seconds']:.0f} |")
+    lines += ["", "Test subset, in order:", ""] + [f"- `{t}`" for t in tests] + [""]
+    out_md.parent.mkdir(parents=True, exist_ok=True)
+    out_md.write_text("\n".join(lines))
+    return ok
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--source", default="worktree", help="'worktree' (default) or a git revision, e.g. HEAD")
+    ap.add_argument("--only", nargs="*", help="mutation ids to run (default: all)")
+    ap.add_argument("--timeout", type=float, default=900.0, help="seconds per mutation (default 900)")
+    ap.add_argument("--tests", nargs="*", help="test subset (default: TESTS)")
+    ap.add_argument("--md", default=str(ROOT / "docs" / "mutations.md"))
+    ap.add_argument("--json", default=str(ROOT / "results" / "mutations.json"))
+    ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated run")
+    a = ap.parse_args(argv)
+    muts = [m for m in MUTATIONS if not a.only or m.id in a.only]
+    if a.only and len(muts) != len(a.only):
+        ap.error(f"unknown ids: {sorted(set(a.only) - {m.id for m in MUTATIONS})}")
+    tests = a.tests or TESTS
+    with tempfile.TemporaryDirectory(prefix="fvcell-mutations-") as tmp:
+        copy = Path(tmp) / "repo"
+        label = make_copy(a.source, copy)
+        print(f"scratch copy of the {label} in {copy}", flush=True)
+        if a.no_baseline:
+            baseline = {"returncode": 0, "failed": None, "seconds": 0.0, "tail": "skipped"}
+        else:
+            baseline = run_tests(copy, tests, a.timeout)
+            print(f"baseline: returncode {baseline['returncode']} ({baseline['seconds']:.0f} s) {baseline['tail']}", flush=True)
+        rows = check(muts, copy, tests, a.timeout, log=lambda s: print(s, flush=True))
+    command = "nice -n 10 python benchmarks/mutations.py" + (f" --source {a.source}" if a.source != "worktree" else "")
+    ok = write_report(rows, baseline, label, tests, Path(a.md), Path(a.json), command)
+    print(f"wrote {a.md} and {a.json}: {'all caught' if ok else 'NOT all caught'}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
