@@ -238,3 +238,106 @@ def test_sigkill_then_resume_equals_uninterrupted_run(tmp_path):
     info = json.loads((cut / "run.json").read_text())
     assert info["status"] == "completed" and [sg["status"] for sg in info["segments"]] == ["interrupted", "completed"]
     assert info["segments"][1]["from_step"] % 25 == 0 and info["segments"][1]["to_step"] == 400
+
+
+# ------------------------------------------------------------------------------------------------
+# the mesh-motion check (issue 15): a step that folds, reflects, spins or crushes cells stops
+
+
+def _unit_cells():
+    d = disk_mesh(300)
+    return d.points, d.triangles
+
+
+@pytest.mark.parametrize("A, message", [
+    (-np.eye(2), "an eigenvalue of the deformation F = I + tau grad(beta) of cell"),         # x -> -x
+    (-0.5 * np.eye(2), "real part -0.5 <= 0"),                                               # through the centre
+    ([[np.cos(0.2), -np.sin(0.2)], [np.sin(0.2), np.cos(0.2)]], "rotates by 0.2 rad in one step (allowed 0.1)"),
+    (1.1 * np.eye(2), "changes its area by a factor 1.21 in one step (allowed 1 +- 0.1)"),
+    ([[1.0, 0.0], [0.0, 0.85]], "changes its area by a factor 0.85"),
+])
+def test_motion_check_refuses_what_the_shape_check_lets_through(A, message):
+    """Each map keeps every triangle's shape and orientation (the shape check passes) or nearly so."""
+    from fvcell.mesh import shape_quality
+    from fvcell.motion import MeshError, check_mesh, check_motion
+
+    p, t = _unit_cells()
+    new = p @ np.asarray(A).T
+    q_old, q_new = shape_quality(p, t), shape_quality(new, t)
+    assert q_new.min() > 0.5 * q_old.min()
+    check_mesh(new, t)                                      # the old check alone passes
+    with pytest.raises(MeshError) as err:
+        check_motion(p, new, t, 1e-3, where=" at step 3, t = 0.003")
+    msg = str(err.value)
+    assert msg.startswith("mesh motion too large at step 3, t = 0.003: ") and message in msg, msg
+    G = (np.asarray(A) - np.eye(2)) / 1e-3
+    assert f"tau*max|grad beta| = {np.linalg.norm(G, 2) * 1e-3:.3g} at tau = 0.001" in msg, msg
+    with pytest.raises(MeshError):
+        check_mesh(new, t, old_points=p, dt=1e-3)
+
+
+def test_motion_measures_and_the_largest_allowed_step():
+    """F = I + tau G exactly for a linear velocity; the largest allowed step is where a bound just holds."""
+    from fvcell.motion import MAX_AREA_CHANGE, MAX_ROTATION, check_motion, deformation, motion_measures
+
+    p, t = _unit_cells()
+    G = np.array([[-30.0, 80.0], [-20.0, 10.0]])
+    dt = 1e-3
+    F = deformation(p, p + dt * p @ G.T, t)
+    assert np.max(np.abs(F - (np.eye(2) + dt * G))) < 1e-12
+    m = motion_measures(p, p + dt * p @ G.T, t, dt)
+    assert np.allclose(m.strain, np.linalg.norm(dt * G, 2)) and np.allclose(m.area_change, np.linalg.det(F[0]) - 1)
+    tau = float(m.max_dt.min())
+
+    def ok(s):
+        f = np.eye(2) + s * G
+        rot = np.arctan2(f[1, 0] - f[0, 1], np.trace(f))
+        return (np.linalg.eigvals(f).real.min() > 0 and abs(rot) <= MAX_ROTATION
+                and abs(np.linalg.det(f) - 1) <= MAX_AREA_CHANGE)
+
+    assert ok(tau * (1 - 1e-9)) and not ok(tau * (1 + 1e-6))
+    check_motion(p, p + 0.99 * tau * p @ G.T, t, 0.99 * tau)
+    with pytest.raises(fvcell.motion.MeshError, match=f"allows a step of at most {tau:.3g}"):
+        check_motion(p, p + 1.01 * tau * p @ G.T, t, 1.01 * tau)
+
+
+def test_stepper_stops_a_contraction_through_the_centre_at_the_first_step():
+    """A uniform contraction at rate 1.5/tau maps x to -0.5 x: every triangle keeps its shape and
+    orientation (the old checks pass), the cell is turned inside out. Stopped at step 1; at rate
+    0.9 of the allowed step it runs."""
+    from fvcell.geometry import Topology
+    from fvcell.parameters import Model
+    from fvcell.stepper import Flow, StepFailure, Stepper
+
+    p, t = _unit_cells()
+    topo = Topology.from_triangles(t)
+    n = topo.n_cells
+    for rate, fails in ((1.5e3, True), (0.9 * (1 - 0.9**0.5) * 1e3, False)):
+        flow = lambda lev, r=rate: Flow(vertex=-r * lev.points)
+        st = Stepper.start(topo, p, np.ones(n), np.ones(n), Model(), 1e-3, flow)
+        if fails:
+            with pytest.raises(StepFailure) as err:
+                st.step()
+            msg = str(err.value)
+            assert "mesh motion too large at step 1, t = 0.001: an eigenvalue" in msg and "real part -0.5" in msg, msg
+            assert "tau*max|grad beta| = 1.5 at tau = 0.001" in msg and "allows a step of at most 3.42e-05" in msg, msg
+        else:
+            st.step()
+            assert st.level.n == 1
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--set", "eta1=1e6", "--t-end", "0.01", "--cells", "300"], "real part -503 <= 0"),
+    (["--set", "eta1=5000", "--t-end", "0.05"], "real part -1.54 <= 0"),
+])
+def test_cli_stops_an_unphysically_fast_contraction_at_the_first_step(tmp_path, capsys, args, message):
+    """The issue's two runs: eta1 = 1e6 completed with area 752082 (from 3.129); eta1 = 5000 ran 47
+    reflecting steps before a cell inverted. Both stop at step 1 with the motion named."""
+    from fvcell.cli import main
+
+    code = main(["run", *args, "--out", str(tmp_path / "r"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and "mesh motion too large at step 1, t = 0.001: an eigenvalue" in err and message in err, err
+    assert "tau*max|grad beta| = " in err and "allows a step of at most" in err
+    info = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert info["status"] == "failed" and info["steps_done"] == 0
