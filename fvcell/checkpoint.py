@@ -36,8 +36,14 @@ def load(folder: Path) -> tuple[dict, dict]:
     path = Path(folder) / NAME
     if not path.exists():
         raise FileNotFoundError(f"--resume {folder}: no {NAME} there (runs write one every checkpoint_every steps)")
-    with np.load(path) as z:
-        data = {k: z[k] for k in z.files}
-    meta = json.loads(str(data.pop("meta")))
+    try:
+        with np.load(path) as z:
+            data = {k: z[k] for k in z.files}
+        meta = json.loads(str(data.pop("meta")))
+        for key in ("n", "points", "rho_a", "rho_m", "points0", "triangles", "delta0", "boundary", "ring"):
+            if key not in data:
+                raise KeyError(f"no array {key!r}")
+    except Exception as err:  # truncated / not an npz / not ours
+        raise ValueError(f"--resume {folder}: {NAME} there is not a readable fvcell checkpoint ({err})") from None
     meta["params"] = Parameters.from_dict(meta["parameters"])
     return data, meta

@@ -169,6 +169,8 @@ def _main(argv=None) -> int:
 
             get_scene(args.scene)   # KeyError with the closest name
         if args.mesh is not None and args.resume is None:
+            if args.cells is not None or any(k == "cells" for k in _set(args.set)):
+                raise InputError(f"--cells with --mesh {args.mesh}: the mesh file fixes the cells; give one of them")
             _check_mesh_file(args.mesh)
         if args.resume is not None:
             out = args.out   # None: the run's own folder; anything else is refused by run()

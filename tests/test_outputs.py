@@ -298,3 +298,20 @@ def test_a_mesh_written_by_fvcell_mesh_runs(tmp_path, capsys, monkeypatch):
     assert code == 0 and "wrote disk.vtu" in out, err
     code, err, out = cli(capsys, "run", "--mesh", "disk.vtu", "--t-end", "0.002", "--out", "r", "--quiet")
     assert code == 0 and "2 steps to t = 0.002" in out, err
+
+
+def test_resume_and_mesh_input_errors(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "checkpoint.npz").write_bytes(b"PK\x03\x04 truncated")
+    (tmp_path / "FILE").write_text("x")
+    mesh = _write(tmp_path / "disk.vtu", disk_mesh(300).points, [("triangle", disk_mesh(300).triangles)])
+    for args, message in [
+        (["run", "--resume", "bad"], "--resume bad: checkpoint.npz there is not a readable fvcell checkpoint"),
+        (["run", "--resume", "nothing"], "--resume nothing: no checkpoint.npz there"),
+        (["run", "--resume", "FILE"], "--resume FILE: is a file, not a folder"),
+        (["run", "--mesh", mesh, "--cells", "500"], f"--cells with --mesh {mesh}: the mesh file fixes the cells"),
+    ]:
+        code, err, _ = cli(capsys, *args, "--quiet")
+        assert code == 2 and err.startswith("fvcell: error: ") and message in err, (args, err)
+    assert not (tmp_path / "runs").exists()
