@@ -4,8 +4,11 @@ FiPy computes geometry once at construction. `FVMesh.move(points)` assigns new v
 and recomputes every geometric array from the fixed topology (FiPy's `_setGeometry`), which is
 cheaper than a new `Mesh2D` and keeps the mesh object, so `CellVariable`s stay attached.
 
-FiPy terms cache geometry (`term.geomCoeff`), so a term built before a move is stale after it:
-fvcell builds its terms afresh each step (`tests/test_fvmesh.py` shows the stale-term trap).
+In the time loop the mesh is moved by `set_geometry(points, geom)`, which takes fvcell's geometry
+(`fvcell.geometry.geometry`, computed once a step) instead of recomputing FiPy's; fvcell's terms
+(`fvcell.terms`) read it as `mesh.geom`. FiPy's stock terms cache geometry (`term.geomCoeff`,
+`coeffVectors`), so a stock term built before a move would be stale after it: `refresh_terms(eq)`
+drops those caches, and the stepper calls it on its equations after every move.
 
 Cell centres are circumcentres (`centres="circumcentre"`, default) or centroids. Face normals are
 oriented out of `faceCellIDs[0]` by the triangle's centroid, never by the centres, so that an
@@ -22,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 from fipy.meshes.mesh2D import Mesh2D
 
+from .geometry import Topology, geometry
 from .mesh import DiskMesh, circumcentres
 
 
@@ -38,17 +42,33 @@ def _faces(triangles):
 class FVMesh(Mesh2D):
     """A FiPy 2D mesh of triangles that knows its triangles and can be moved."""
 
-    def __init__(self, points, triangles, centres="centroid"):
+    def __init__(self, points, triangles, centres="centroid", topo: Topology | None = None):
         if centres not in ("circumcentre", "centroid"):
             raise ValueError(f"centres = {centres!r}: choose 'circumcentre' or 'centroid'")
         self.triangles = np.asarray(triangles, dtype=np.int64)
         self.centres = centres
         face_vertices, cell_faces = _faces(self.triangles)
         super().__init__(np.asarray(points, float).T.copy(), face_vertices, cell_faces)
+        ids = np.ma.getdata(self.faceCellIDs)
+        self._inner = ~np.ma.getmaskarray(self.faceCellIDs)[1]
+        self._left = np.asarray(ids[0], np.int64)
+        self._right_filled = np.where(self._inner, ids[1], ids[0]).astype(np.int64)
+        self._second = np.array([False, True])[:, None]  # mask rows: only the second cell can be missing
+        self.topo = topo if topo is not None else Topology.from_triangles(self.triangles)
+        self.geom = None
+        if centres == "centroid":
+            self.set_geometry(self.points, geometry(self.topo, self.points))
 
     @classmethod
     def from_disk(cls, disk: DiskMesh, centres="centroid"):
         return cls(disk.points, disk.triangles, centres=centres)
+
+    def fv_geometry(self):
+        """fvcell's Geometry of the current vertices (computed and set if the mesh was moved the
+        FiPy way, by `move`)."""
+        if self.geom is None:
+            self.set_geometry(self.points, geometry(self.topo, self.points))
+        return self.geom
 
     # --- geometry overrides ------------------------------------------------------------------
     def _calcCellCenters(self):
@@ -75,9 +95,63 @@ class FVMesh(Mesh2D):
         return np.asarray(self.vertexCoords).T.copy()
 
     def move(self, points):
-        """Set vertex coordinates (Nv, 2) and recompute all geometry from the fixed topology."""
+        """Set vertex coordinates (Nv, 2) and recompute all geometry the FiPy way (`_setGeometry`).
+        The time loop uses `set_geometry` instead, which takes fvcell's numbers."""
         self.vertexCoords = np.asarray(points, float).T.copy()
         self._setGeometry(scaleLength=1.0)
+        self.geom = None
+
+    def set_geometry(self, points, geom):
+        """Move to vertex coordinates `points` (Nv, 2) whose fvcell geometry (`fvcell.geometry.geometry`)
+        is `geom`, without recomputing it. fvcell's terms read `mesh.geom`; FiPy's own arrays (face
+        centres, areas, normals, cell centres and volumes, distances, ...) are set from `geom` when
+        first asked for after the move (so a step with fvcell's terms only pays nothing for them),
+        and the rest derived as `_setGeometry` derives them: stock FiPy terms see the same mesh as
+        after `move`, to round-off (`tests/test_terms.py`). Centroid centres only.
+        """
+        if self.centres != "centroid":
+            raise ValueError("set_geometry: fvcell's geometry uses centroids; this mesh has circumcentres")
+        self.vertexCoords = np.asarray(points, float).T.copy()
+        self.geom = geom
+        for name in _FIPY_GEOMETRY:
+            self.__dict__.pop(name, None)
+
+    def __getattr__(self, name):
+        # only reached when normal lookup fails: FiPy's geometry after a set_geometry, made on demand
+        if name in _FIPY_GEOMETRY and self.__dict__.get("geom") is not None:
+            self._fill_fipy_geometry()
+            return self.__dict__[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def _fill_fipy_geometry(self):
+        """FiPy's geometric arrays from `self.geom`, in FiPy's formats (masked where FiPy masks)."""
+        geom = self.geom
+        L, R, inner = self._left, self._right_filled, self._inner
+        mid, cen = geom.midpoints.T, geom.centres.T
+        mask = ~inner
+        d = self.__dict__
+        d["_faceCenters"] = mid.copy()
+        d["_faceAreas"] = np.ma.array(geom.lengths, mask=np.zeros(len(mask), bool))
+        d["_cellCenters"] = cen.copy()
+        v0, v1 = mid - cen[:, L], mid - cen[:, R]
+        d["_cellToFaceDistanceVectors"] = np.ma.array(np.stack([v0, v1], 1),
+                                                      mask=np.broadcast_to(self._second * mask, (2, 2, len(mask))))
+        d0, d1 = np.hypot(v0[0], v0[1]), np.hypot(v1[0], v1[1])
+        d["_internalFaceToCellDistances"] = np.ma.array(np.stack([d0, d1]), mask=self._second * mask)
+        e = geom.e.T
+        d["_cellDistanceVectors"] = e.copy()
+        d["_internalCellDistances"] = np.hypot(e[0], e[1])
+        d["faceNormals"] = geom.normals.T.copy()
+        d["_orientedFaceNormals"] = d["faceNormals"]
+        d["_cellVolumes"] = geom.volumes.copy()
+        u = -e / d["_internalCellDistances"]
+        orient = 1 - 2 * (np.sum(d["faceNormals"] * u, 0) < 0)
+        d["_faceCellToCellNormals"] = np.ma.array(u * orient, mask=np.zeros(u.shape, bool))
+        d["_faceTangents1"], d["_faceTangents2"] = self._calcFaceTangents()
+        d["_cellToCellDistances"] = self._calcCellToCellDist()
+        self._setScaledValues()
+        d["_cellAreas"] = self._calcCellAreas()
+        d["_cellNormals"] = self._calcCellNormals()
 
     def polygon_area(self) -> float:
         """Area of the boundary polygon by the shoelace formula over exterior faces."""
@@ -87,3 +161,63 @@ class FVMesh(Mesh2D):
         mid = 0.5 * (x[:, fv[0]] + x[:, fv[1]])
         length = np.hypot(*(x[:, fv[1]] - x[:, fv[0]]))
         return float(0.5 * np.sum(np.sum(mid * n, 0) * length))
+
+
+# what _setGeometry sets (and _setScaledValues), made on demand after set_geometry
+_FIPY_GEOMETRY = ("_faceCenters", "_faceAreas", "_cellCenters", "_cellToFaceDistanceVectors",
+                  "_internalFaceToCellDistances", "_cellDistanceVectors", "_internalCellDistances", "faceNormals",
+                  "_orientedFaceNormals", "_cellVolumes", "_faceCellToCellNormals", "_faceTangents1",
+                  "_faceTangents2", "_cellToCellDistances", "_scaledFaceAreas", "_scaledCellVolumes",
+                  "_scaledCellCenters", "_scaledFaceToCellDistances", "_scaledCellDistances",
+                  "_scaledCellToCellDistances", "_areaProjections", "_orientedAreaProjections",
+                  "_faceToCellDistanceRatio", "_faceAspectRatios", "_cellAreas", "_cellNormals")
+
+
+def _leaves(term):
+    if hasattr(term, "term") and hasattr(term, "other"):  # FiPy's binary and coupled terms
+        yield from _leaves(term.term)
+        yield from _leaves(term.other)
+    else:
+        yield term
+
+
+def refresh_terms(*equations):
+    """Drop the geometry that FiPy's stock terms in `equations` cached at their first solve
+    (`geomCoeff`, `coeffVectors`; the diffusion terms' `rotationTensor` of face normals,
+    `coeffDict` and `anisotropySource`, which holds the cell volumes), so that after a move they
+    see the mesh as it is now."""
+    from .terms import FvTerm
+
+    for eq in equations:
+        for t in _leaves(eq):
+            if not isinstance(t, FvTerm):
+                t.geomCoeff = None
+                if hasattr(t, "coeffVectors"):
+                    t.coeffVectors = None
+                for name in ("rotationTensor", "coeffDict", "anisotropySource"):  # diffusion terms
+                    t.__dict__.pop(name, None)
+                if getattr(t, "lowerOrderDiffusionTerm", None) is not None:
+                    refresh_terms(t.lowerOrderDiffusionTerm)
+
+
+_MESHES: dict = {}
+
+
+def mesh_of(geom) -> FVMesh:
+    """An FVMesh at the vertices of `geom` (a `fvcell.geometry.Geometry`): one mesh per topology,
+    kept while the topology lives and moved to `geom` (for the one-shot `solve` functions)."""
+    import weakref
+
+    topo = geom.topo
+    if topo is None or geom.points is None:
+        raise ValueError("mesh_of: the geometry does not know its topology and points (build it with geometry())")
+    hit = _MESHES.get(id(topo))
+    if hit is None or hit[0]() is not topo:
+        mesh = FVMesh(geom.points, topo.triangles, topo=topo)
+        key = id(topo)
+        _MESHES[key] = (weakref.ref(topo, lambda _r, k=key: _MESHES.pop(k, None)), mesh)
+        hit = _MESHES[key]
+    mesh = hit[1]
+    if mesh.geom is not geom:
+        mesh.set_geometry(geom.points, geom)
+    return mesh

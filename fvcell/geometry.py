@@ -169,7 +169,8 @@ class Geometry:
     (n rotated +90°), midpoints, e = x_R − x_L (x_f − x_L on the boundary), vertex ids a, b with
     x_b − x_a = |f| t. Sparse operators: P (Nv × Nc) cell-to-vertex; Gx, Gy (Nf × Nc) the consistent
     face gradient on interior faces (zero rows on the boundary); C (Nc × Nf) face-to-cell incidence
-    with +1 for the left and −1 for the right cell (so C @ (|f| q) is the outward-flux sum)."""
+    with +1 for the left and −1 for the right cell (so C @ (|f| q) is the outward-flux sum).
+    topo, points: the topology and the vertex coordinates (Nv, 2) it was computed from."""
 
     volumes: np.ndarray
     centres: np.ndarray
@@ -184,6 +185,8 @@ class Geometry:
     Gn: sp.csr_matrix
     Gt: sp.csr_matrix
     C: sp.csr_matrix
+    topo: "Topology | None" = None
+    points: np.ndarray | None = None
 
     @property
     def Gx(self):
@@ -259,7 +262,7 @@ def geometry(topo: Topology, points) -> Geometry:
     gn += np.bincount(pat.gn_jump_r, 1.0 / en[fi], len(gn)) - np.bincount(pat.gn_jump_l, 1.0 / en[fi], len(gn))
     Gn = sp.csr_matrix((gn, pat.gn[1], pat.gn[2]), shape=shape)
     C = pat.C
-    return Geometry(vol, cen, length, n, t, mid, e, a, b, P, Gn, Gt, C)
+    return Geometry(vol, cen, length, n, t, mid, e, a, b, P, Gn, Gt, C, topo, points)
 
 
 def non_orthogonality_deg(g: Geometry, interior: np.ndarray) -> np.ndarray:

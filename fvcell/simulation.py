@@ -82,6 +82,11 @@ class ForceBalanceFlow:
     model: object
     delta0: np.ndarray
     last: object = None
+    balance: force_balance.ForceBalance | None = None
+
+    def attach(self, mesh):
+        """Write the force balance on the stepper's mesh (once per run)."""
+        self.balance = force_balance.ForceBalance(mesh, self.model, self.delta0)
 
     def delta(self, level: Level) -> np.ndarray:
         if self.model.periphery == "material":
@@ -89,22 +94,23 @@ class ForceBalanceFlow:
         return force_balance.periphery(level.geom.centres, self.model.l)
 
     def __call__(self, level: Level) -> Flow:
-        v = force_balance.solve(self.topo, level.geom, level.rho_a, level.rho_m, self.delta(level), self.model,
-                                cache=force_balance.operator(self.topo))
+        if self.balance is None or self.balance.mesh.geom is not level.geom:
+            raise RuntimeError("ForceBalanceFlow: not attached to a mesh at this level (give it to a Stepper)")
+        v = self.balance.solve(level.rho_a, level.rho_m, self.delta(level))
         if not (v.residual <= RESIDUAL_LIMIT) or not np.all(np.isfinite(v.beta)):
             raise force_balance_error(v, level)
         self.last = v
         return Flow(beta=v.beta, vertex=v.vertex, net_force=tuple(v.net_force), net_torque=v.net_torque)
 
 
-def initial_stepper(setup: Setup, assembly: str = "fast") -> Stepper:
+def initial_stepper(setup: Setup, assembly=None) -> Stepper:  # TODO(lead): drop `assembly` once run() no longer passes it
     p = setup.params
     c = setup.disk.points[setup.topo.triangles].mean(1)
     ra = setup.scene.rho_a0(c[:, 0], c[:, 1], p.initial)
     rm = setup.scene.rho_m0(c[:, 0], c[:, 1], p.initial)
     flow = ForceBalanceFlow(setup.topo, p.model, setup.delta0)
     return Stepper.start(setup.topo, setup.disk.points, ra, rm, p.model, p.numerics.dt, flow,
-                         scheme=p.numerics.scheme, assembly=assembly)
+                         scheme=p.numerics.scheme)
 
 
 def row(level: Level, flow: Flow, model, triangles) -> dict:

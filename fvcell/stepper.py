@@ -6,7 +6,12 @@ the new mesh (computed once, reused by the next step's flow) → myosin and acti
 (BE for the first step, then the chosen scheme, eqs 3.38–3.40).
 
 Nothing else keeps old values. The flow is a callable `flow(level) -> Flow`; the stepper does not
-know whether it is a force balance or a prescribed field.
+know whether it is a force balance or a prescribed field (a flow with an `attach(mesh)` method is
+given the stepper's mesh, to write its equation on).
+
+FiPy carries the step: the stepper owns one `FVMesh` (`mesh`), moved once a step to the new level's
+geometry (`FVMesh.set_geometry`, from the one `geometry()` call of the step), and the transport
+equations (`fvcell.transport.Transport`), written once and solved by `eq.solve` each step.
 """
 from __future__ import annotations
 
@@ -17,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import transport
+from .fvmesh import FVMesh
 from .geometry import Geometry, Topology, geometry
 from .kinetics import myosin_diffusivity, reaction, rho_cyt
 from .motion import advance, check_mesh, vertex_velocity
@@ -59,8 +65,8 @@ class Stepper:
     """Advance the state by `step()`; `level` is the current level, `flow_now()` its flow (cached).
 
     model: fvcell.parameters.Model; scheme: a name in fvcell.schemes.SCHEMES (the first step is
-    always BE, eq 3.39–3.40); assembly: "fast" (cached sparse operators) or "fipy" (FiPy terms on
-    an FVMesh moved in place; slower, same equations).
+    always BE, eq 3.39–3.40); mesh: the FVMesh at the current level (built from `level` if None);
+    transport: the FiPy equations of both species on it (written at construction).
 
     Checks after every step (a failure raises StepFailure naming the step and time): non-finite
     values, ρ < −negative_tolerance, inverted or badly shaped cells (quality < min_quality), and a
@@ -80,7 +86,8 @@ class Stepper:
     dt: float
     flow: object
     scheme: str = "sbdf2"
-    assembly: str = "fast"
+    mesh: FVMesh | None = None
+    transport: transport.Transport | None = None
     negative_tolerance: float = 1e-8
     min_quality: float = 0.05
     period2_bound: float = 1e-2
@@ -88,17 +95,30 @@ class Stepper:
     timings: dict = field(default_factory=dict)
     _flow_cache: Flow | None = None
     _history: tuple | None = None  # (Vρa, Vρm, VRa) at level n−1
-    _fvmesh: object = None
     # The period-2 check's memory: the last 4 actin masses and the last period2_steps + 1 amplitudes
     # (not checkpointed: after a restore the check re-arms within period2_steps + 4 steps).
     _masses: deque = field(default_factory=lambda: deque(maxlen=4))
     _period2: deque | None = None
 
+    def __post_init__(self):
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme = {self.scheme!r}: choose one of {', '.join(SCHEMES)}")
+        if self.level is None:  # a stepper without a state (unit tests of its checks): no mesh, no equations
+            return
+        if self.mesh is None:
+            self.mesh = FVMesh(self.level.points, self.topo.triangles, topo=self.topo)
+        if self.mesh.geom is not self.level.geom:
+            self.mesh.set_geometry(self.level.points, self.level.geom)
+        if self.transport is None:
+            self.transport = transport.Transport(self.mesh, self.model, SCHEMES[self.scheme].implicit)
+        if hasattr(self.flow, "attach"):
+            self.flow.attach(self.mesh)
+
     @classmethod
     def start(cls, topo, points, rho_a, rho_m, model, dt, flow, **kw) -> "Stepper":
-        g = geometry(topo, points)
-        level = Level(0, 0.0, np.asarray(points, float), g, np.asarray(rho_a, float), np.asarray(rho_m, float))
-        return cls(topo=topo, level=level, model=model, dt=dt, flow=flow, **kw)
+        mesh = FVMesh(points, topo.triangles, topo=topo)  # computes the level's geometry once
+        level = Level(0, 0.0, np.asarray(points, float), mesh.geom, np.asarray(rho_a, float), np.asarray(rho_m, float))
+        return cls(topo=topo, level=level, model=model, dt=dt, flow=flow, mesh=mesh, **kw)
 
     def _tick(self, key, t0):
         now = time.perf_counter()
@@ -132,26 +152,17 @@ class Stepper:
                 raise FloatingPointError(f"non-finite velocity at step {lev.n}, t = {lev.t:.6g}")
             t0 = time.perf_counter()
             pts = advance(lev.points, vel, dt)
-            check_mesh(pts, self.topo.triangles, min_quality=self.min_quality, where=where)
+            check_mesh(pts, self.topo.triangles, min_quality=self.min_quality, where=where, old_points=lev.points, dt=dt)
             g = geometry(self.topo, pts)
+            self.mesh.set_geometry(pts, g)  # FiPy's mesh is at the new level from here on
             t0 = self._tick("geometry", t0)
             scheme = first_step(self.scheme) if self._history is None else SCHEMES[self.scheme]
             V = lev.geom.volumes
             Ra = scheme.history(V, lev.rho_a, m)  # what the scheme keeps of the actin reaction (V R for sbdf2)
             hist = self._history or (None, None, None)
-            ba = transport.rhs(scheme, dt, (V * lev.rho_a, hist[0]), (Ra, hist[2]))
-            bm = transport.rhs(scheme, dt, (V * lev.rho_m, hist[1]), (np.zeros_like(V), None))
             gam_m = transport.face_average(self.topo, myosin_diffusivity(lev.rho_a, m))
-            gam_a = np.full(self.topo.n_faces, m.d)
-            if self.assembly == "fipy":
-                mesh = self._moved_fvmesh(pts)
-                rho_m = transport.solve_fipy(mesh, self.topo, scheme, dt, g, gam_m, bm)[0]
-                if scheme.implicit != "none":
-                    raise ValueError(f"scheme {self.scheme!r} has no FiPy-terms assembly; use assembly='fast'")
-                rho_a = transport.solve_fipy(mesh, self.topo, scheme, dt, g, gam_a, ba)[0]
-            else:
-                rho_m = transport.solve(scheme, dt, g, gam_m, bm)
-                rho_a = transport.solve_actin(scheme, dt, g, gam_a, ba, (Ra, hist[2]), m)
+            rho_m = self.transport.myosin_step(scheme, dt, (V * lev.rho_m, hist[1]), gam_m)
+            rho_a = self.transport.actin_step(scheme, dt, (V * lev.rho_a, hist[0]), (Ra, hist[2]))
             self._tick("transport", t0)
             for name, rho in (("rho_a", rho_a), ("rho_m", rho_m)):
                 if not np.all(np.isfinite(rho)):
@@ -162,6 +173,8 @@ class Stepper:
                         f"{name} = {lo:.3g} below -{self.negative_tolerance:g} in cell {int(rho.argmin())}{where}")
             self._check_period2(float(g.volumes @ rho_a), where)
         except (RuntimeError, FloatingPointError, np.linalg.LinAlgError) as err:
+            if self.mesh.geom is not lev.geom:  # back to the last good level
+                self.mesh.set_geometry(lev.points, lev.geom)
             msg = str(err) if "step" in str(err) else f"{err}{where}"
             raise StepFailure(msg, lev) from err
         self._history = (V * lev.rho_a, V * lev.rho_m, Ra)
@@ -188,15 +201,6 @@ class Stepper:
                 f"{self.dt:g} is beyond the stability limit of scheme {self.scheme!r} (model notes D7): use a "
                 f"smaller --dt or --scheme sbdf2-stiff")
 
-    def _moved_fvmesh(self, pts):
-        from .fvmesh import FVMesh
-
-        if self._fvmesh is None:
-            self._fvmesh = FVMesh(pts, self.topo.triangles)
-        else:
-            self._fvmesh.move(pts)
-        return self._fvmesh
-
     def history_state(self) -> dict:
         """Everything needed to continue exactly: step n, vertices, ρaⁿ, ρmⁿ and the n−1 history
         (V ρa, V ρm, V Ra at n−1; absent before the first step)."""
@@ -211,9 +215,9 @@ class Stepper:
         """A stepper that continues from `history_state()` output (the inverse of it)."""
         n = int(state["n"])
         pts = np.asarray(state["points"], float)
-        level = Level(n, n * dt, pts, geometry(topo, pts), np.asarray(state["rho_a"], float),
-                      np.asarray(state["rho_m"], float))
-        st = cls(topo=topo, level=level, model=model, dt=dt, flow=flow, **kw)
+        mesh = FVMesh(pts, topo.triangles, topo=topo)
+        level = Level(n, n * dt, pts, mesh.geom, np.asarray(state["rho_a"], float), np.asarray(state["rho_m"], float))
+        st = cls(topo=topo, level=level, model=model, dt=dt, flow=flow, mesh=mesh, **kw)
         if "prev_va" in state:
             st._history = (np.asarray(state["prev_va"]), np.asarray(state["prev_vm"]), np.asarray(state["prev_vra"]))
         return st

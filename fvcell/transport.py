@@ -1,32 +1,46 @@
-"""Myosin and actin transport in Lagrangian conservative form (eqs 2.4b–c, 3.36–3.40).
+"""Myosin and actin transport in Lagrangian conservative form as FiPy equations (eqs 2.4b–c, 3.36–3.40).
 
 On a mesh that moves with β the advective flux through a cell's faces vanishes, and each cell i obeys
 
     d/dt (V_i ρ_i) = Σ_faces Γ_f |f| (∇ρ)_f · n_f + V_i R_i,
 
 myosin: Γ = 1/(1 + a ρa) frozen at ρaⁿ (eq 3.38a), R = 0; actin: Γ = d, R = f(ρa, ρcyt) (eq 3.38b).
-The time scheme (`fvcell.schemes`) treats diffusion implicitly on the new mesh and the reaction
-explicitly (extrapolated), so each step is one linear solve per species,
+`Transport` writes them once per run with the terms of `fvcell.terms`,
 
-    (c0 V^{n+1}/τ − K^{n+1}) ρ^{n+1} = −(c1 V^n ρ^n + c2 V^{n−1} ρ^{n−1})/τ + r0 V^n R^n + r1 V^{n−1} R^{n−1}.
+    myosin:  LagrangianTransientTerm == ConsistentDiffusionTerm(Γm)
+    actin:   LagrangianTransientTerm == ConsistentDiffusionTerm(d) + [reaction terms of the split]
 
-K is the consistent diffusion operator C diag(Γ_f |f|) G_n (`fvcell.geometry`): its columns sum to
-zero, so Σ_i V_i ρ_i changes only by the reaction, to round-off (sparse LU, no tolerance).
+and each step updates the terms' history in place and calls `eq.solve(var, dt=τ, solver=...)`.
+The scheme (`fvcell.schemes`) treats diffusion implicitly on the new mesh; the actin reaction is
+explicit (`ExplicitReactionTerm`: 2Rⁿ − Rⁿ⁻¹, the paper's), or its decay −eρ implicit
+(`ImplicitReactionTerm`), or also the G-actin coupling (`NonlocalCouplingTerm`, rank one, solved by
+Sherman–Morrison). K's columns sum to zero, so Σ_i V_i ρ_i changes only by the reaction, to round-off.
 
-Two assemblies of the same equation:
-- `solve` (used in the time loop): K assembled from the cached geometry operators, one sparse LU.
-- `solve_fipy`: FiPy terms, ImplicitSourceTerm(c0/τ) == DiffusionTerm(Γ_f |e|/(e·n)) + source,
-  where DiffusionTerm is FiPy's two-point flux and the cross-diffusion part of the consistent flux
-  (FiPy has no consistent non-orthogonal correction) is an explicit source, swept to convergence.
-  The tests show both give the same ρ^{n+1}.
+`solve` / `solve_actin` are one-shot forms of one step (tests); `solve_fipy` is the test oracle with
+FiPy's stock two-point DiffusionTerm and the cross-diffusion swept as a source.
+
+>>> from fvcell.fvmesh import FVMesh
+>>> from fvcell.mesh import disk_mesh
+>>> from fvcell.parameters import Model
+>>> from fvcell.schemes import BE
+>>> mesh = FVMesh.from_disk(disk_mesh(500))
+>>> tr = Transport(mesh, Model(), "none")
+>>> x, y = mesh.geom.centres.T
+>>> rho_m, V = 1 + 0.1 * x, mesh.geom.volumes
+>>> gamma = face_average(mesh.topo, 1 / (1 + 2 * rho_m))
+>>> new = tr.myosin_step(BE, 1e-3, (V * rho_m, None), gamma)
+>>> bool(abs(V @ new / (V @ rho_m) - 1) < 1e-14)          # myosin mass conserved
+True
 """
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import LinearOperator, bicgstab, splu
 
 from .geometry import Geometry, Topology
+from .solvers import JacobiBiCGSTAB, ShermanMorrison, SolveError  # noqa: F401  (SolveError: part of the API)
+from .terms import (ConsistentDiffusionTerm, ExplicitReactionTerm, ImplicitReactionTerm, LagrangianTransientTerm,
+                    NonlocalCouplingTerm, diffusion_matrix)  # noqa: F401
 
 
 def face_average(topo: Topology, cell_values) -> np.ndarray:
@@ -34,11 +48,6 @@ def face_average(topo: Topology, cell_values) -> np.ndarray:
     u = np.asarray(cell_values, float)
     r = np.where(topo.right >= 0, topo.right, topo.left)
     return 0.5 * (u[topo.left] + u[r])
-
-
-def diffusion_matrix(g: Geometry, gamma_face) -> sp.csr_matrix:
-    """K (Nc × Nc): (K u)_i = Σ_faces Γ_f |f| (∇u)_f·n_f, the consistent flux; zero flux on ∂Ω."""
-    return (g.C @ sp.diags(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()
 
 
 def rhs(scheme, dt, masses, reactions):
@@ -54,20 +63,112 @@ def rhs(scheme, dt, masses, reactions):
     return b
 
 
-class SolveError(RuntimeError):
-    """A linear solve failed or returned non-finite values."""
+class Transport:
+    """The myosin and actin equations on the FVMesh `mesh`, for the actin split `implicit` of the
+    scheme ("none", "decay", "decay+nonlocal"; `fvcell.schemes`). Attributes a user may reuse:
+    rho_m, rho_a (CellVariables), gamma_m (FaceVariable Γm), myosin, actin (the equations), and
+    their solvers myosin_solver, actin_solver."""
+
+    def __init__(self, mesh, model, implicit: str, *, rtol: float = 1e-15):
+        from fipy import CellVariable, FaceVariable
+
+        from .schemes import IMPLICIT
+
+        if implicit not in IMPLICIT:
+            raise ValueError(f"implicit = {implicit!r}: choose one of {', '.join(IMPLICIT)}")
+        self.mesh, self.model, self.implicit = mesh, model, implicit
+        self.rho_m = CellVariable(mesh=mesh, name="rho_m", value=0.0)
+        self.rho_a = CellVariable(mesh=mesh, name="rho_a", value=0.0)
+        self.gamma_m = FaceVariable(mesh=mesh, value=1.0)
+        self.mass_m = LagrangianTransientTerm(var=self.rho_m)
+        self.myosin = self.mass_m == ConsistentDiffusionTerm(coeff=self.gamma_m, var=self.rho_m)
+        self.myosin_solver = JacobiBiCGSTAB(rtol, name="transport")
+        self.mass_a = LagrangianTransientTerm(var=self.rho_a)
+        right = ConsistentDiffusionTerm(coeff=model.d, var=self.rho_a)
+        self.explicit = self.coupling = None
+        if implicit != "none":
+            right = right + ImplicitReactionTerm(-model.e, var=self.rho_a)
+        if implicit == "decay+nonlocal":
+            self.coupling = NonlocalCouplingTerm(model, var=self.rho_a)
+            right = right + self.coupling
+            self.actin_solver = ShermanMorrison(self.coupling, rtol)
+        else:
+            self.explicit = ExplicitReactionTerm(var=self.rho_a)
+            right = right + self.explicit
+            self.actin_solver = JacobiBiCGSTAB(rtol, name="actin (implicit decay)" if implicit == "decay" else "transport")
+        self.actin = self.mass_a == right
+
+    def myosin_step(self, scheme, dt, masses, gamma_face) -> np.ndarray:
+        """ρm^{n+1} on the mesh as it is now: masses = (Vρm)ⁿ, (Vρm)ⁿ⁻¹; Γm on faces (eq 3.38a)."""
+        from .fvmesh import refresh_terms
+
+        self.gamma_m.value = gamma_face
+        self.mass_m.set_history(scheme.c, masses)
+        refresh_terms(self.myosin)
+        self.myosin.solve(var=self.rho_m, dt=dt, solver=self.myosin_solver)
+        return np.array(self.rho_m.value)
+
+    def actin_step(self, scheme, dt, masses, history) -> np.ndarray:
+        """ρa^{n+1}: masses = (Vρa)ⁿ, (Vρa)ⁿ⁻¹; history = (Qⁿ, Qⁿ⁻¹) as the stepper keeps it
+        (`Scheme.history`: V R, V g ρcyt, or ρa for the implicit coupling, whose rate g* is
+        g(x0 ρaⁿ + x1 ρaⁿ⁻¹))."""
+        from .fvmesh import refresh_terms
+
+        if scheme.implicit != self.implicit:
+            raise ValueError(f"scheme {scheme.name!r} splits the reaction as {scheme.implicit!r}; "
+                             f"this equation was written for {self.implicit!r}")
+        self.mass_a.set_history(scheme.c, masses)
+        if self.coupling is not None:
+            self.coupling.set_state(sum(x * q for x, q in zip(scheme.x, history) if x and q is not None))
+        else:
+            self.explicit.set_history(scheme.r, history)
+        refresh_terms(self.actin)
+        self.actin.solve(var=self.rho_a, dt=dt, solver=self.actin_solver)
+        return np.array(self.rho_a.value)
 
 
 def solve(scheme, dt, g: Geometry, gamma_face, b, *, rtol=1e-15) -> np.ndarray:
-    """ρ^{n+1} from (c0 V^{n+1}/τ − K^{n+1}) ρ = b.
+    """One step's ρ^{n+1} from (c0 V^{n+1}/τ − K^{n+1}) ρ = b on geometry `g` (its topology's FVMesh):
+    LagrangianTransientTerm (c0 only) == ConsistentDiffusionTerm(Γ) + the whole b as one explicit
+    source, by Jacobi-BiCGSTAB."""
+    from .fvmesh import mesh_of
+    from fipy import CellVariable
 
-    The mass term dominates the diagonal at the paper's τ, so Jacobi-preconditioned BiCGSTAB
-    converges in a few dozen mat-vecs (4 ms at 5k cells against 40–70 ms for a sparse LU of this
-    13-entries-a-row operator, see benchmarks); it falls back to LU if it does not reach `rtol`.
-    Column sums of K vanish, so the mass error is bounded by the residual sum (≈1e-16 relative).
-    """
-    A = (sp.diags(scheme.c[0] * g.volumes / dt) - diffusion_matrix(g, gamma_face)).tocsr()
-    return _solve_operator(A, b, rtol, "transport")
+    mesh = mesh_of(g)
+    u = CellVariable(mesh=mesh, value=0.0)
+    mass, src = LagrangianTransientTerm(var=u), ExplicitReactionTerm(var=u)
+    mass.set_history((scheme.c[0], 0.0, 0.0), (None, None))
+    src.set_history((1.0,), (np.asarray(b, float),))
+    (mass == ConsistentDiffusionTerm(coeff=np.asarray(gamma_face, float), var=u) + src).solve(
+        var=u, dt=dt, solver=JacobiBiCGSTAB(rtol))
+    return np.array(u.value)
+
+
+def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=1e-15) -> np.ndarray:
+    """One step's ρa^{n+1} for the scheme's split of the actin reaction, b the explicit right-hand
+    side (`rhs`) and history (Qⁿ, Qⁿ⁻¹) as the stepper keeps it: implicit "none": `solve`;
+    "decay": (c0 V/τ + e V − K) ρ = b; "decay+nonlocal": (c0 V/τ + e V − K + u wᵀ) ρ = b + ρtot u,
+    u = V g*/|Ω|, w = V (Sherman–Morrison, `solvers.ShermanMorrison`)."""
+    if scheme.implicit == "none":
+        return solve(scheme, dt, g, gamma_face, b, rtol=rtol)
+    from .fvmesh import mesh_of
+    from fipy import CellVariable
+
+    mesh = mesh_of(g)
+    u = CellVariable(mesh=mesh, value=0.0)
+    mass, src = LagrangianTransientTerm(var=u), ExplicitReactionTerm(var=u)
+    mass.set_history((scheme.c[0], 0.0, 0.0), (None, None))
+    src.set_history((1.0,), (np.asarray(b, float),))
+    right = ConsistentDiffusionTerm(coeff=np.asarray(gamma_face, float), var=u) + ImplicitReactionTerm(-model.e, var=u) + src
+    solver = JacobiBiCGSTAB(rtol, name="actin (implicit decay)")
+    if scheme.implicit == "decay+nonlocal":
+        coupling = NonlocalCouplingTerm(model, var=u)
+        coupling.set_state(sum(x * q for x, q in zip(scheme.x, history) if x and q is not None))
+        right, solver = right + coupling, ShermanMorrison(coupling, rtol)
+    elif scheme.implicit != "decay":
+        raise ValueError(f"scheme {scheme.name!r}: unknown implicit split {scheme.implicit!r}")
+    (mass == right).solve(var=u, dt=dt, solver=solver)
+    return np.array(u.value)
 
 
 def solve_fipy(mesh, topo: Topology, scheme, dt, g: Geometry, gamma_face, b, *, tol=1e-12, max_sweeps=200):
@@ -97,52 +198,3 @@ def solve_fipy(mesh, topo: Topology, scheme, dt, g: Geometry, gamma_face, b, *, 
         if np.max(np.abs(u.value - old)) <= tol * max(1.0, np.max(np.abs(u.value))):
             return np.array(u.value), sweep
     raise SolveError(f"FiPy sweeps did not converge in {max_sweeps} sweeps")
-
-
-# --- stiff actin reaction (schemes with `implicit` != "none", fvcell.schemes) -------------------
-
-def _solve_operator(A, b, rtol, what):
-    """Jacobi-BiCGSTAB on the sparse A with the same LU fallback as `solve`."""
-    dinv = 1.0 / A.diagonal()
-    M = LinearOperator(A.shape, matvec=lambda v: dinv * v, dtype=float)
-    x, info = bicgstab(A, b, x0=dinv * b, rtol=rtol, atol=0.0, M=M, maxiter=500)
-    if info != 0 or not np.all(np.isfinite(x)):
-        try:
-            x = splu(A.tocsc(), permc_spec="COLAMD").solve(b)
-        except RuntimeError as err:
-            raise SolveError(f"{what} solve failed (BiCGSTAB info {info}, then LU: {err})") from err
-    if not np.all(np.isfinite(x)):
-        raise SolveError(f"{what} solve returned non-finite values")
-    return x
-
-
-def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=1e-15) -> np.ndarray:
-    """ρa^{n+1} for the scheme's split of the actin reaction (`fvcell.schemes`).
-
-    implicit "none": `solve` unchanged. "decay": (c0 V/τ + e V − K) ρ = b. "decay+nonlocal":
-
-        (c0 V/τ + e V − K + u wᵀ) ρ = b + ρtot u,   u = V g*/|Ω|,  w = V   (all on the new mesh),
-
-    the rank-one term being V g* ρcyt(ρ) with ρcyt = (ρtot − wᵀρ)/|Ω| moved to the left. With
-    A0 = c0 V/τ + e V − K (sparse, the same pattern as `solve`), Sherman–Morrison gives
-    ρ = y − z (wᵀy)/(1 + wᵀz), A0 y = b + ρtot u, A0 z = u: two Jacobi-BiCGSTAB solves with one
-    matrix. 1 + wᵀz ≥ 1 since A0⁻¹ is positive on positive vectors here (an M-matrix-like mass-
-    dominated operator) and u > 0 (g* ≥ k4), so the update never breaks down.
-    `history` = (Qⁿ, Qⁿ⁻¹) as kept by the stepper; for "decay+nonlocal" Q = ρa, and
-    g* = g(x0 ρaⁿ + x1 ρaⁿ⁻¹).
-    """
-    if scheme.implicit == "none":
-        return solve(scheme, dt, g, gamma_face, b, rtol=rtol)
-    from .schemes import feedback
-
-    V = g.volumes
-    A0 = (sp.diags(scheme.c[0] * V / dt + model.e * V) - diffusion_matrix(g, gamma_face)).tocsr()
-    if scheme.implicit == "decay":
-        return _solve_operator(A0, b, rtol, "actin (implicit decay)")
-    if scheme.implicit != "decay+nonlocal":
-        raise ValueError(f"scheme {scheme.name!r}: unknown implicit split {scheme.implicit!r}")
-    rho_star = sum(x * q for x, q in zip(scheme.x, history) if x and q is not None)
-    u = V * feedback(rho_star, model) / V.sum()
-    y = _solve_operator(A0, b + model.rho_tot * u, rtol, "actin (implicit reaction)")
-    z = _solve_operator(A0, u, rtol, "actin (Sherman-Morrison)")
-    return y - z * ((V @ y) / (1.0 + V @ z))

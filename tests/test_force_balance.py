@@ -120,7 +120,7 @@ def test_total_stress_is_balanced_and_bordered_system_holds():
     delta = fb.periphery(g.centres, L)
     scale = np.abs(fb.loads(topo, g, fb.active_stress(ra, rm, delta, Model()), "total-stress")[0]).sum()
     for load in fb.LOADS:
-        v = fb.solve(topo, g, ra, rm, delta, Model(load=load), cache=fb.Operator(topo))
+        v = fb.solve(topo, g, ra, rm, delta, Model(load=load))
         R = fb.rigid_modes(g)
         V2 = np.r_[g.volumes, g.volumes]
         flat = np.r_[v.beta[:, 0], v.beta[:, 1]]
@@ -129,7 +129,8 @@ def test_total_stress_is_balanced_and_bordered_system_holds():
         print(f"\n{load}: F = {v.net_force}, torque = {v.net_torque:.2e}, λ = {v.multiplier}")
         assert np.linalg.norm(res) <= 1e-11 * np.linalg.norm(v.load) and v.residual <= 1e-11
         assert np.abs(R.T @ (V2 * flat)).max() <= 1e-14 * np.abs(flat).max()  # zero mean, zero rotation
-        assert np.allclose(v.multiplier[:2], v.net_force / g.volumes.sum(), rtol=1e-12, atol=1e-18)
+        # λx,y = F/|Ω| exactly, up to the round-off of summing the load (F itself is round-off for total-stress)
+        assert np.allclose(v.multiplier[:2], v.net_force / g.volumes.sum(), rtol=1e-12, atol=1e-15 * scale / g.volumes.sum())
         if load == "total-stress":
             assert np.abs(v.net_force).max() <= 1e-14 * scale and abs(v.net_torque) <= 1e-14 * scale
             assert np.abs(v.multiplier[:2]).max() <= 1e-15 * scale
@@ -175,15 +176,17 @@ def test_kept_factor_is_reused_on_a_moving_mesh_with_equal_accuracy():
     ra, rm = polarized_state(g)
     delta = fb.periphery(g.centres, L)
     m = Model(load="paper-weak-form")
-    op, pts = fb.Operator(topo), d.points.copy()
+    from fvcell.solvers import ViscousLU
+
+    kept, pts = ViscousLU(), d.points.copy()
     for step in range(4):
         g1 = geometry(topo, pts)
-        warm = fb.solve(topo, g1, ra, rm, delta, m, cache=op)
-        cold = fb.solve(topo, g1, ra, rm, delta, m, cache=fb.Operator(topo))
+        warm = fb.solve(topo, g1, ra, rm, delta, m, solver=kept)
+        cold = fb.solve(topo, g1, ra, rm, delta, m)
         assert (warm.iterations > 0) == (step > 0)
         assert np.abs(warm.beta - cold.beta).max() <= 1e-11 * np.abs(cold.beta).max()
         pts = pts + 1e-3 * (g1.P @ warm.beta)
-    assert op.stats == {"factorisations": 1, "reused": 3}
+    assert kept.stats == {"factorisations": 1, "reused": 3}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -279,7 +282,7 @@ def mms_load(d, topo, g):
 
 def mms_error(n):
     d, topo, g = case(n)
-    v = fb.solve_load(topo, g, mms_load(d, topo, g), cache=fb.Operator(topo))
+    v = fb.solve_load(topo, g, mms_load(d, topo, g))
     R, V2 = fb.rigid_modes(g), np.r_[g.volumes, g.volumes]
     ex = mms_beta(g.centres)
     flat = np.r_[ex[:, 0], ex[:, 1]]
@@ -324,7 +327,7 @@ def test_fast_path_equals_converged_fipy_sweeps(load, xi):
     ra, rm = polarized_state(g)
     delta = fb.periphery(g.centres, L)
     m = Model(load=load, xi=xi)
-    fast = fb.solve(topo, g, ra, rm, delta, m, cache=fb.Operator(topo))
+    fast = fb.solve(topo, g, ra, rm, delta, m)
     slow = fb.solve_fipy(FVMesh.from_disk(d), topo, g, ra, rm, delta, m, tol=1e-10)
     diff = np.abs(fast.beta - slow.beta).max() / np.abs(fast.beta).max()
     print(f"\n{load}, xi={xi}: FiPy sweeps {slow.iterations} ({slow.seconds:.2f} s, residual {slow.residual:.1e}); "

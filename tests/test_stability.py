@@ -8,6 +8,7 @@ conservation. The default part runs in well under 3 minutes (~300 cells, short w
 versions are marked slow. Run with -s to see the numbers.
 """
 import math
+import re
 
 import numpy as np
 import pytest
@@ -316,7 +317,7 @@ def test_contraction_eta1_x50_collapse_stops_with_a_clear_error(tmp_path):
     err = str(info.value)
     assert_clear_error(err)
     assert "mesh" in err
-    t_fail = float(err.split("t = ")[1].split()[0].rstrip(";,"))
+    t_fail = float(re.search(r"t = ([0-9.eE+-]+[0-9])", err).group(1))
     data = np.genfromtxt(tmp_path / "series.csv", delimiter=",", names=True)
     part = {k: data[k] for k in data.dtype.names}
     f, ferr = fem("paper-uniform", dt=1e-3, t_end=1.2, eta1=1.0)

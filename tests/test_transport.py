@@ -173,20 +173,36 @@ def test_uniform_kinetics_against_solve_ivp(rho_tot):
     assert errs[-1] < 2e-3
 
 
-def test_fipy_assembly_matches_fast_assembly():
+def test_loop_transport_matches_stock_fipy_oracle():
+    """The loop's transport (fvcell's FiPy terms, `Term.solve`) against the stock-FiPy oracle
+    (DiffusionTerm for the two-point part, the cross-diffusion swept as a source), step by step on
+    a moving mesh: BE, then 2-SBDF. Measured: |dρ| ≤ 1e-12 (the oracle's sweep tolerance)."""
+    from fvcell.fvmesh import FVMesh
+    from fvcell.kinetics import myosin_diffusivity
+    from fvcell.schemes import BE, SBDF2
+    from fvcell.transport import face_average, rhs, solve_fipy
+
     d, topo = mesh_and_topology(500)
     g = geometry(topo, d.points)
     ra, rm = smooth_state(g)
-    runs = {}
-    for assembly in ("fast", "fipy"):
-        st = Stepper.start(topo, d.points, ra, rm, Model(), 1e-3, nonlinear_flow, assembly=assembly)
-        for _ in range(5):
-            lev = st.step()
-        runs[assembly] = (lev.rho_a, lev.rho_m)
-    da = np.max(np.abs(runs["fast"][0] - runs["fipy"][0]))
-    dm = np.max(np.abs(runs["fast"][1] - runs["fipy"][1]))
-    print(f"\nfast vs FiPy terms after 5 moving steps: |d rho_a| {da:.1e}, |d rho_m| {dm:.1e}")
-    assert da < 1e-9 and dm < 1e-9
+    m, dt = Model(), 1e-3
+    st = Stepper.start(topo, d.points, ra, rm, m, dt, nonlinear_flow, scheme="sbdf2")
+    prev, worst = None, 0.0
+    for k in range(5):
+        lev = st.level
+        new = st.step()
+        sch = BE if k == 0 else SBDF2
+        V = lev.geom.volumes
+        Ra = sch.history(V, lev.rho_a, m)
+        ba = rhs(sch, dt, (V * lev.rho_a, prev and prev[0]), (Ra, prev and prev[2]))
+        bm = rhs(sch, dt, (V * lev.rho_m, prev and prev[1]), (np.zeros_like(V), None))
+        mesh = FVMesh(new.points, topo.triangles)
+        rho_m = solve_fipy(mesh, topo, sch, dt, new.geom, face_average(topo, myosin_diffusivity(lev.rho_a, m)), bm)[0]
+        rho_a = solve_fipy(mesh, topo, sch, dt, new.geom, np.full(topo.n_faces, m.d), ba)[0]
+        worst = max(worst, np.max(np.abs(rho_m - new.rho_m)), np.max(np.abs(rho_a - new.rho_a)) / np.max(rho_a))
+        prev = (V * lev.rho_a, V * lev.rho_m, Ra)
+    print(f"\nloop vs stock-FiPy oracle over 5 moving steps: {worst:.1e}")
+    assert worst < 1e-9
 
 
 def test_stale_fipy_term_after_move_is_wrong_and_rebuilt_term_is_right():

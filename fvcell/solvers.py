@@ -1,0 +1,230 @@
+"""FiPy `Solver`s for fvcell's two kinds of system; any FiPy solver can stand in for comparison.
+
+- `JacobiBiCGSTAB`: transport, (c0 V/τ − K + …) ρ = b. The mass term dominates the diagonal at the
+  paper's τ, so Jacobi-preconditioned BiCGSTAB converges in a few dozen mat-vecs (4 ms at 5k
+  cells against 40–70 ms for a sparse LU of this 13-entries-a-row operator); it falls back to LU if
+  it does not reach the tolerance. Column sums of K vanish, so the mass error is bounded by the
+  residual sum (≈1e-16 relative).
+- `ShermanMorrison`: the same plus the rank-one G-actin coupling of `terms.NonlocalCouplingTerm`.
+- `ViscousLU`: the coupled force balance `eq_x & eq_y` (eqs 2.4a, 3.26–3.28), rigid modes (D2).
+
+They share one matrix class, FiPy's scipy matrix with two shortcuts that FiPy's own add in
+`_BinaryTerm`/`_CoupledBinaryTerm` assembly allows: zeroing a cached matrix drops it instead of
+writing zeros into its pattern, and adding a matrix to an empty one takes it without a copy.
+
+>>> from fipy import CellVariable, DiffusionTerm, Grid1D, TransientTerm
+>>> m = Grid1D(nx=50, dx=0.02)
+>>> u = CellVariable(mesh=m, value=m.x)
+>>> s = JacobiBiCGSTAB()
+>>> (TransientTerm() == DiffusionTerm(0.1)).solve(var=u, dt=1e-3, solver=s)
+>>> bool(abs(float(u.cellVolumeAverage) - 0.5) < 1e-12), s.fallbacks
+(True, 0)
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from fipy.matrices.scipyMatrix import _ScipyMeshMatrix
+from fipy.solvers.scipy.scipySolver import ScipySolver
+
+from .stress import rigid_modes
+
+RTOL = 1e-15  # viscous: backward error max|r| / (‖A‖∞ max|x| + max|b|) accepted from a reused factor
+MAX_REFINE = 8  # refinement steps with a kept factor before refactorising
+STALE_AFTER = 5  # a kept factor that needed more steps than this is dropped after the solve
+LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
+
+
+class SolveError(RuntimeError):
+    """A linear solve failed or returned non-finite values."""
+
+
+class _Matrix(_ScipyMeshMatrix):
+    """FiPy's scipy mesh matrix; zeroEntries drops the matrix, adding to an empty one aliases."""
+
+    def zeroEntries(self):
+        self.matrix = sp.csr_matrix(self.matrix.shape)
+
+    def _iadd(self, other, sign=1):
+        if hasattr(other, "matrix") and self.matrix.nnz == 0 and other.matrix.shape == self.matrix.shape:
+            self.matrix = other.matrix if sign == 1 else -other.matrix
+            return self
+        if hasattr(other, "matrix") and other.matrix.nnz == 0:
+            return self
+        if hasattr(other, "matrix") and sign == 1:  # the equations of a coupled system: stack the rows
+            A, B = self.matrix.tocsr(), other.matrix.tocsr()
+            if A.shape == B.shape and _last_row(A) < _first_row(B):
+                self.matrix = sp.csr_matrix((np.concatenate([A.data, B.data]), np.concatenate([A.indices, B.indices]),
+                                             A.indptr + B.indptr), shape=A.shape)
+                return self
+        return super()._iadd(other, sign)
+
+    def putDiagonal(self, vector):  # FiPy's writes in place: never into an aliased matrix
+        self.matrix = self.matrix.copy()
+        super().putDiagonal(vector)
+
+
+def _first_row(A):
+    """First row of the CSR matrix A holding an entry (A.shape[0] if none)."""
+    return int(np.searchsorted(A.indptr, 0, side="right")) - 1 if A.nnz else A.shape[0]
+
+
+def _last_row(A):
+    """Last row of the CSR matrix A holding an entry (−1 if none)."""
+    return int(np.searchsorted(A.indptr, A.nnz, side="left")) - 1 if A.nnz else -1
+
+
+class _FvSolver(ScipySolver):
+    @property
+    def _matrixClass(self):
+        return _Matrix
+
+    def _canSolveAsymmetric(self):
+        return True
+
+
+def jacobi_bicgstab(A, b, rtol, what="transport"):
+    """Jacobi-BiCGSTAB on the sparse A, x0 = D⁻¹b; sparse LU if it does not reach `rtol`.
+    Returns (x, used_lu)."""
+    dinv = 1.0 / A.diagonal()
+    M = spla.LinearOperator(A.shape, matvec=lambda v: dinv * v, dtype=float)
+    x, info = spla.bicgstab(A, b, x0=dinv * b, rtol=rtol, atol=0.0, M=M, maxiter=500)
+    used_lu = info != 0 or not np.all(np.isfinite(x))
+    if used_lu:
+        try:
+            x = spla.splu(A.tocsc(), permc_spec="COLAMD").solve(b)
+        except RuntimeError as err:
+            raise SolveError(f"{what} solve failed (BiCGSTAB info {info}, then LU: {err})") from err
+    if not np.all(np.isfinite(x)):
+        raise SolveError(f"{what} solve returned non-finite values")
+    return x, used_lu
+
+
+class JacobiBiCGSTAB(_FvSolver):
+    """Jacobi-preconditioned BiCGSTAB to relative residual `tolerance` (default 1e-15), from the
+    Jacobi guess D⁻¹b (not the variable's old value, so a step does not depend on what the variable
+    held), with a sparse-LU fallback; `fallbacks` counts the solves that needed it."""
+
+    def __init__(self, tolerance=1e-15, name="transport"):
+        super().__init__(tolerance=tolerance)
+        self.name, self.fallbacks = name, 0
+
+    def _solve_(self, L, x, b):
+        x, lu = jacobi_bicgstab(L, np.asarray(b, float), self.tolerance, self.name)
+        self.fallbacks += lu
+        return x
+
+
+class ShermanMorrison(_FvSolver):
+    """Solve (S + a wᵀ) x = b, S the sparse matrix FiPy assembled and (a, w) the rank-one part of
+    `coupling` (a `terms.NonlocalCouplingTerm` in the equation): x = y − z (wᵀy)/(1 + wᵀz) with
+    S y = b, S z = a, both by `inner`'s method (default Jacobi-BiCGSTAB). 1 + wᵀz ≥ 1 for the actin
+    equation (S⁻¹ positive on positive vectors for this mass-dominated operator, a ≥ 0), so the
+    update never breaks down."""
+
+    def __init__(self, coupling, tolerance=1e-15, name="actin (implicit reaction)"):
+        super().__init__(tolerance=tolerance)
+        self.coupling, self.name, self.fallbacks = coupling, name, 0
+        coupling.state["solver"] = self
+
+    def _solve_(self, L, x, b):
+        a, w = self.coupling.state["rank_one"]
+        y, l1 = jacobi_bicgstab(L, np.asarray(b, float), self.tolerance, self.name)
+        z, l2 = jacobi_bicgstab(L, a, self.tolerance, "actin (Sherman-Morrison)")
+        self.fallbacks += l1 + l2
+        return y - z * ((w @ y) / (1.0 + w @ z))
+
+
+def _add_to_diagonal(A, rows, value):
+    """A (CSR) + value at the diagonal entries (rows, rows): in a copy of the values when the
+    pattern holds them, else by a sparse sum."""
+    A.sort_indices()
+    pos = np.array([A.indptr[r] + np.searchsorted(A.indices[A.indptr[r]:A.indptr[r + 1]], r) for r in rows])
+    if np.all(pos < A.indptr[np.asarray(rows) + 1]) and np.array_equal(A.indices[np.minimum(pos, A.nnz - 1)], rows):
+        data = A.data.copy()
+        data[pos] += value
+        return sp.csr_matrix((data, A.indices, A.indptr), shape=A.shape)
+    return A + sp.csr_matrix((np.full(len(rows), value), (rows, rows)), shape=A.shape)
+
+
+class ViscousLU(_FvSolver):
+    """The force balance as FiPy assembles it, L β = b with L = −K (−ξV): SuperLU of K̂, kept and
+    reused while the mesh moves, by iterative refinement to a backward error of RTOL (refactorised
+    when that gets slow). The geometry (rigid modes, volumes) is read from the variables' mesh.
+
+    rigid=True (ξ = 0, D2): the bordered system [[K, B], [Bᵀ, 0]] (β, λ) = (load, 0), B = V R,
+    R = `rigid_modes`, yields the zero-mean, zero-mean-rotation velocity and removes the load's
+    incompatible rigid part Bλ. Solved exactly without its dense rows (factorising those is 4x
+    slower at 5k cells): K̂ = K + U Uᵀ pins β1, β2 of the leftmost cell and β2 of the rightmost;
+    1ᵀK = 0 exactly, so λx,y = F/|Ω|; λrot makes the pinned values of K̂⁻¹(load − Bλ) vanish (then
+    the pins carry no reaction and K β = load − Bλ); β is that solution projected V-orthogonally
+    off R. After a solve: `multiplier` λ (3,), `residual` ‖load − Kβ − Bλ‖/‖load‖, `refinements`
+    (0: fresh factor), `stats` (factorisations, reused).
+    """
+
+    def __init__(self, rigid=True):
+        super().__init__(tolerance=RTOL)
+        self.rigid = rigid
+        self.pins, self.lu = None, None
+        self.stats = {"factorisations": 0, "reused": 0}
+        self.multiplier, self.residual, self.refinements = np.zeros(3), np.nan, 0
+
+    def _factor_solve(self, A, rhs, kind):
+        """Solve A X = rhs (2Nc, k): refine with the kept factor of the same kind, else factorise."""
+        its = 0
+        if self.lu is not None and self.lu[0] == kind:
+            lu = self.lu[1]
+            X = lu.solve(rhs)
+            anorm = np.abs(A).sum(1).max()  # ‖A‖∞
+            res_old = np.inf
+            while its < MAX_REFINE:
+                r = rhs - A @ X  # normwise backward error per column
+                res = np.max(np.abs(r).max(0) / (anorm * np.abs(X).max(0) + np.abs(rhs).max(0) + 1e-300))
+                if res <= RTOL:
+                    self.stats["reused"] += 1
+                    if its + 1 > STALE_AFTER:  # slow: factorise afresh next time
+                        self.lu = None
+                    return X, its + 1
+                if res > 0.2 * res_old:
+                    break
+                X += lu.solve(r)
+                res_old, its = res, its + 1
+        self.lu = (kind, spla.splu(A.tocsc(), **LU_OPTIONS))
+        self.stats["factorisations"] += 1
+        return self.lu[1].solve(rhs), 0
+
+    def _solve_(self, L, x, b):
+        from .terms import mesh_geometry
+
+        geom = mesh_geometry(self.var.mesh)
+        L = L.tocsr()
+        A = sp.csr_matrix((-L.data, L.indices, L.indptr), shape=L.shape)  # K (+ ξV), in K's sign
+        load = -np.asarray(b, float)
+        nc = len(geom.volumes)
+        if not self.rigid:
+            X, its = self._factor_solve(A, load[:, None], ("plain",))
+            beta, lam = X[:, 0], np.zeros(3)
+            res = np.linalg.norm(load - A @ beta) / max(np.linalg.norm(load), 1e-300)
+        else:
+            cx = geom.centres[:, 0]
+            if self.pins is None or abs(cx[self.pins[2] - nc] - cx[self.pins[0]]) < 0.5 * np.ptp(cx):
+                ia, ib = int(np.argmin(cx)), int(np.argmax(cx))  # keep them transverse
+                self.pins = np.array([ia, nc + ia, nc + ib])
+            Ap = _add_to_diagonal(A, self.pins, 1.0)
+            vol2 = np.r_[geom.volumes, geom.volumes]
+            R = rigid_modes(geom)
+            B = vol2[:, None] * R
+            force = np.array([load[:nc].sum(), load[nc:].sum()])
+            lam_t = force / geom.volumes.sum()  # 1ᵀK = 0: λx,y = F/|Ω|
+            X, its = self._factor_solve(Ap, np.column_stack([load - B[:, :2] @ lam_t, B[:, 2]]), ("pinned", *self.pins))
+            u1, u2 = X[self.pins, 0], X[self.pins, 1]  # parallel 3-vectors; zero for a compatible load
+            lam_r = float(u1 @ u2 / (u2 @ u2))
+            z = X[:, 0] - lam_r * X[:, 1]
+            G = R.T @ (vol2[:, None] * R)
+            beta = z - R @ np.linalg.solve(G, R.T @ (vol2 * z))
+            lam = np.r_[lam_t, lam_r]
+            res = np.linalg.norm(load - A @ beta - B @ lam) / max(np.linalg.norm(load), 1e-300)
+        self.multiplier, self.residual, self.refinements = lam, float(res), its
+        self._setConvergence(suite="scipy", code=0, iterations=its, residual=res)
+        return beta

@@ -1,0 +1,393 @@
+"""FiPy terms that carry fvcell's consistent discretisation on the moving mesh (eqs 2.4, 3.36–3.40).
+
+Each class is a FiPy `Term`: it composes with FiPy's own terms (`+`, `-`, `==`, `&`, negation, a
+number times a term) and is solved by `eq.solve(var, dt=..., solver=...)` or `eq.sweep(...)`. Its
+matrix is built from the geometry of `var.mesh` at the moment of the solve, an `FVMesh` moved by
+`FVMesh.set_geometry` (`mesh.geom`, fvcell's `Geometry`), so the same equation object serves every
+step; the values a term needs from the time levels (history masses, extrapolated states) live in
+small mutable state objects that the stepper updates in place.
+
+Why not FiPy's stock terms: FiPy's `DiffusionTerm` is the two-point flux Γ|f|(ρ_R − ρ_L)/d, the
+normal derivative only where the line joining the cell centres is parallel to the face normal
+(FiPy issue #212). On this project's disk meshes that costs first order: Bessel-mode error 1.2e-2 /
+6.7e-3 / 2.9e-3 at 1k / 4k / 16k cells against 1.0e-3 / 1.5e-4 / ~4e-5 for `ConsistentDiffusionTerm`
+(README). Stock terms still compose with these and, once `fvcell.fvmesh.refresh_terms` has dropped their
+cached geometry after a move, see the moved mesh.
+
+FiPy's convention, which every term here follows: a term stands for the discrete value L ρ − b of its
+operator (so `DiffusionTerm` has L = the Laplacian and b = 0, `TransientTerm` L = V/τ and b = V ρold/τ),
+and `A == B` solves (L_A − L_B) ρ = b_A − b_B.
+
+>>> import numpy as np
+>>> from fipy import CellVariable
+>>> from fvcell.fvmesh import FVMesh
+>>> from fvcell.mesh import disk_mesh
+>>> mesh = FVMesh.from_disk(disk_mesh(400))
+>>> V = mesh.geom.volumes
+>>> rho = CellVariable(mesh=mesh, value=1.0 + mesh.geom.centres[:, 0])
+>>> mass = LagrangianTransientTerm(var=rho)
+>>> mass.set_history((1.0, -1.0, 0.0), (V * rho.value, None))          # backward Euler
+>>> eq = mass == ConsistentDiffusionTerm(coeff=0.5, var=rho) + ImplicitReactionTerm(-2.0, var=rho)
+>>> m0 = float(V @ rho.value)
+>>> from fvcell.solvers import JacobiBiCGSTAB
+>>> eq.solve(var=rho, dt=1e-2, solver=JacobiBiCGSTAB())
+>>> m1 = float(V @ rho.value)            # (m1 − m0)/τ = −2 m1: diffusion conserves, decay is implicit
+>>> bool(abs((m1 - m0) / 1e-2 + 2.0 * m1) < 1e-10 * m0)
+True
+"""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import scipy.sparse as sp
+from fipy.matrices.scipyMatrix import _ScipyMatrix
+from fipy.terms.term import Term
+from fipy.terms.unaryTerm import _UnaryTerm
+
+
+
+def mesh_geometry(mesh):
+    """fvcell's Geometry of an FVMesh at its current vertices (`FVMesh.fv_geometry`)."""
+    try:
+        return mesh.fv_geometry()
+    except AttributeError:
+        raise TypeError(f"fvcell terms need an fvcell.fvmesh.FVMesh, not {type(mesh).__name__}") from None
+
+
+def _as_fipy_matrix(SparseMatrix, mesh, A, scale):
+    """A FiPy matrix of class `SparseMatrix` (possibly an offset block of a coupled system) holding
+    scale·A, A an (Nc × Nc) scipy matrix or None (no matrix part)."""
+    M = SparseMatrix(mesh=mesh)
+    if A is None:
+        return M
+    A = A.tocsr()
+    if scale != 1.0:  # scale the values only: the pattern is shared, never written to
+        A = sp.csr_matrix((scale * A.data if scale != -1.0 else -A.data, A.indices, A.indptr), shape=A.shape)
+    if isinstance(M, _ScipyMatrix):
+        n = mesh.numberOfCells
+        rows, cols = M.matrix.shape
+        eq, var = getattr(M, "equationIndex", 0), getattr(M, "varIndex", 0)
+        if (rows, cols) == A.shape:
+            M.matrix = A
+        else:  # a block of a coupled system: shift the pattern, no copy of the values
+            indptr = np.concatenate([np.zeros(eq * n, A.indptr.dtype), A.indptr,
+                                     np.full(rows - (eq + 1) * n, A.indptr[-1], A.indptr.dtype)])
+            M.matrix = sp.csr_matrix((A.data, A.indices + var * n, indptr), shape=(rows, cols))
+    else:  # PETSc / Trilinos matrices: through FiPy's own interface (the offset class shifts ids)
+        C = A.tocoo()
+        M.addAt(C.data, C.row, C.col)
+    return M
+
+
+class FvTerm(_UnaryTerm):
+    """Base of fvcell's terms: a subclass gives `_system(var, geom, dt) -> (A, b)`, the term's value
+    A ρ − b with A an (Nc × Nc) scipy matrix or None and b an array or None. `coeff` is only the
+    scale that negation and multiplication by a number put in front; copies share the state."""
+
+    def __init__(self, var=None, scale=1.0):
+        Term.__init__(self, coeff=float(scale), var=var)
+
+    def _system(self, var, geom, dt):
+        raise NotImplementedError
+
+    def _buildMatrix(self, var, SparseMatrix, boundaryConditions=(), dt=None, transientGeomCoeff=None,
+                     diffusionGeomCoeff=None):
+        A, b = self._system(var, mesh_geometry(var.mesh), dt)
+        n = var.mesh.numberOfCells
+        rhs = np.zeros(n) if b is None else (b if self.coeff == 1.0 else self.coeff * b)
+        return var, _as_fipy_matrix(SparseMatrix, var.mesh, A, self.coeff), rhs
+
+    def _scaled(self, k):
+        t = copy.copy(self)
+        t.coeff = self.coeff * float(k)
+        t.__dict__.pop("_sparsematrix", None)  # FiPy's matrix cache belongs to one term
+        return t
+
+    def __neg__(self):
+        return self._scaled(-1.0)
+
+    def __mul__(self, other):
+        if np.ndim(other) != 0:
+            raise TypeError(f"{type(self).__name__} can be multiplied by a number only")
+        return self._scaled(other)
+
+    __rmul__ = __mul__
+
+    def _checkCoeff(self, var):
+        pass
+
+    def _calcGeomCoeff(self, var):
+        return None
+
+    @property
+    def _diffusionVars(self):
+        return []
+
+    # FiPy's stock source terms choose implicit or explicit by the sign of the transient and
+    # diffusion coefficients of their equation (`_getDiagonalSign`); these report ours.
+    def _getTransientGeomCoeff(self, var):
+        return None
+
+    def _getDiffusionGeomCoeff(self, var):
+        return None
+
+    def _face_coeff(self, var, gamma):
+        """FiPy's diffusion geometric coefficient (1, Nf): sign and size of Γ|f|/d, for var only."""
+        if not (var is self.var or self.var is None):
+            return None
+        mesh = var.mesh
+        return (self.coeff * np.asarray(gamma, float) * mesh.fv_geometry().lengths / mesh._cellDistances)[None, :]
+
+    def __repr__(self):
+        v = "" if self.var is None else f", var={self.var!r}"
+        return f"{type(self).__name__}(scale={self.coeff:g}{v})"
+
+
+def _needs_dt(term, dt):
+    if dt is None or not dt > 0:
+        raise ValueError(f"{type(term).__name__} needs the time step: solve with dt > 0 (got dt = {dt!r})")
+    return float(dt)
+
+
+class ConsistentDiffusionTerm(FvTerm):
+    """∇·(Γ∇ρ) with the consistent face gradient: (K ρ)_i = Σ_faces Γ_f |f| (∇ρ)_f·n_f, zero flux
+    on ∂Ω (eqs 2.4b–c; `fvcell.geometry`: two cell centres and two face vertices, exact for linear
+    fields on any triangulation). Γ: a number, an (Nf,) array or a FiPy FaceVariable, read at each
+    solve, so a FaceVariable updated in place is seen. Columns of K sum to zero: conservative."""
+
+    def __init__(self, coeff=1.0, var=None, scale=1.0):
+        super().__init__(var, scale)
+        self.gamma = coeff
+
+    def _system(self, var, geom, dt):
+        gam = self.gamma
+        gam = np.asarray(getattr(gam, "value", gam), float)
+        if gam.ndim == 0:
+            gam = np.full(len(geom.lengths), float(gam))
+        return diffusion_matrix(geom, gam), None
+
+    @property
+    def _diffusionVars(self):
+        return [self.var]
+
+    def _getDiffusionGeomCoeff(self, var):
+        gam = np.asarray(getattr(self.gamma, "value", self.gamma), float)
+        return self._face_coeff(var, gam)
+
+
+def diffusion_matrix(g, gamma_face) -> sp.csr_matrix:
+    """K (Nc × Nc) = C diag(Γ_f |f|) G_n: (K u)_i = Σ_faces Γ_f |f| (∇u)_f·n_f, the consistent flux."""
+    return (g.C @ sp.diags(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()
+
+
+class LagrangianTransientTerm(FvTerm):
+    """The Lagrangian conservative time derivative d/dt(V ρ) of a multistep scheme (eqs 3.36–3.40):
+
+        (c0 V^{n+1} ρ^{n+1} + c1 (Vρ)ⁿ + c2 (Vρ)ⁿ⁻¹) / τ,
+
+    V^{n+1} the volumes of `var.mesh` now (the new mesh), (Vρ)ⁿ, (Vρ)ⁿ⁻¹ the cell masses of the
+    earlier levels on their own meshes: on a mesh moving with the flow no advective flux crosses a
+    face, so this is the whole of ∂ρ/∂t + ∇·(ρβ). `set_history(c, masses)` before each solve
+    (`fvcell.schemes` gives c; a level the scheme does not use may be None); τ is the solve's dt."""
+
+    def __init__(self, var=None, scale=1.0):
+        super().__init__(var, scale)
+        self.state = {"c": None, "masses": None}
+
+    def set_history(self, c, masses):
+        self.state["c"], self.state["masses"] = tuple(c), tuple(masses)
+
+    def _system(self, var, geom, dt):
+        dt = _needs_dt(self, dt)
+        c, masses = self.state["c"], self.state["masses"]
+        if c is None:
+            raise ValueError("LagrangianTransientTerm: call set_history(c, masses) before solving")
+        b = np.zeros(len(geom.volumes))
+        for ck, m in zip(c[1:], masses):
+            if ck:
+                b -= ck * m / dt
+        return sp.diags(c[0] * geom.volumes / dt, format="csr"), b
+
+    def _getTransientGeomCoeff(self, var):
+        c = self.state["c"]
+        if c is None or not (var is self.var or self.var is None):
+            return None
+        return self.coeff * c[0] * var.mesh.fv_geometry().volumes
+
+
+class ImplicitReactionTerm(FvTerm):
+    """k V ρ, a linear reaction with rate k (a number or an (Nc,) array, −e for actin
+    depolymerisation) taken implicitly on the current mesh. Like FiPy's ImplicitSourceTerm, but it
+    reads the volumes at every solve (FiPy's caches them at the first)."""
+
+    def __init__(self, rate, var=None, scale=1.0):
+        super().__init__(var, scale)
+        self.state = {"rate": rate}
+
+    def _system(self, var, geom, dt):
+        return sp.diags(np.asarray(self.state["rate"], float) * geom.volumes, format="csr"), None
+
+
+class ExplicitReactionTerm(FvTerm):
+    """r0 Qⁿ + r1 Qⁿ⁻¹: the explicitly treated part of a reaction as the scheme extrapolates it,
+    Q = V R the reaction mass of each earlier level on its own mesh (eqs 3.38b–3.40: 2Rⁿ − Rⁿ⁻¹ for
+    2-SBDF). `set_history(r, Q)` before each solve; a level with coefficient 0 may be None."""
+
+    def __init__(self, var=None, scale=1.0):
+        super().__init__(var, scale)
+        self.state = {"r": (0.0, 0.0), "Q": (None, None)}
+
+    def set_history(self, r, Q):
+        self.state["r"], self.state["Q"] = tuple(r), tuple(Q)
+
+    def _system(self, var, geom, dt):
+        b = np.zeros(len(geom.volumes))
+        for r, q in zip(self.state["r"], self.state["Q"]):
+            if r and q is not None:
+                b += r * q
+        return None, -b
+
+
+class NonlocalCouplingTerm(FvTerm):
+    """V g* ρcyt(ρ): polymerisation from the well-mixed G-actin pool, implicit in ρ through
+    ρcyt = (ρtot − Σ_j V_j ρ_j)/|Ω| (eq 2.4c, D3), with the rate g* = g(ρ*) at a given state ρ*
+    (`set_state`; the stepper extrapolates it to t^{n+1}, `fvcell.schemes`).
+
+    Its matrix is rank one, −u wᵀ with u = V g*/|Ω|, w = V, which no sparse matrix holds: the term
+    puts ρtot u in the right-hand side and leaves u wᵀ to a solver that applies it by Sherman–
+    Morrison (`fvcell.solvers.ShermanMorrison(inner, coupling=term)`). Solving with any other solver
+    is refused, since it would drop the coupling."""
+
+    def __init__(self, model, var=None, scale=1.0):
+        super().__init__(var, scale)
+        self.state = {"model": model, "rho_star": None, "rank_one": None, "solver": None}
+
+    def set_state(self, rho_star):
+        self.state["rho_star"] = np.asarray(rho_star, float)
+
+    def _system(self, var, geom, dt):
+        from .schemes import feedback
+
+        st = self.state
+        if st["solver"] is None:
+            raise TypeError("NonlocalCouplingTerm needs a solver that applies its rank-one part: "
+                            "solver=fvcell.solvers.ShermanMorrison(inner, coupling=term)")
+        if st["rho_star"] is None:
+            raise ValueError("NonlocalCouplingTerm: call set_state(rho_star) before solving")
+        V = geom.volumes
+        u = V * feedback(st["rho_star"], st["model"]) / V.sum()
+        st["rank_one"] = (-self.coeff * u, V)  # the matrix is (this term's) −u wᵀ, times the scale
+        return None, -st["model"].rho_tot * u
+
+
+class ViscousStress:
+    """What the four `ViscousStressTerm` blocks share: the topology's `stress.Operator` (index maps
+    fixed once), the periphery δ whose interface vertices interpolate side by side
+    (`stress.split_weights`; None: plain P), and the blocks of the current geometry, assembled once
+    per geometry (by the first block term built on it). `weights(geom)`: the interpolation weights
+    used, for the vertex velocities P β."""
+
+    def __init__(self, topo, delta=None):
+        from .stress import Operator
+
+        self.topo, self.op = topo, Operator(topo)
+        self.set_delta(delta)
+
+    def set_delta(self, delta):
+        self.delta = None if delta is None else np.asarray(delta, float)
+        self._geom = None
+
+    def _update(self, geom):
+        if self._geom is not geom:  # the geometry object is kept, so its id cannot be reused
+            from .stress import split_weights
+
+            delta = np.zeros(self.topo.n_cells) if self.delta is None else self.delta
+            self._w = split_weights(self.topo, geom, delta)[0]
+            self._blocks = self.op.blocks(geom, self._w)
+            self._geom = geom
+
+    def blocks(self, geom) -> dict:
+        self._update(geom)
+        return self._blocks
+
+    def weights(self, geom) -> np.ndarray:
+        self._update(geom)
+        return self._w
+
+    def terms(self, beta):
+        """[[T00, T01], [T10, T11]]: the block terms for velocity components beta = (β1, β2)."""
+        return [[ViscousStressTerm(self, c, d, var=beta[d]) for d in range(2)] for c in range(2)]
+
+
+class ViscousStressTerm(FvTerm):
+    """Component c of ∇·σv, σv = ∇β + ∇βᵀ (eq 2.4a), from velocity component d = `var`: the value
+    −K_cd β_d, per cell Σ_faces |f| (σv n)_c from the consistent face gradient on interior faces;
+    boundary faces carry no viscous traction (the load terms carry the boundary condition, D1).
+    Make the four with `ViscousStress(topo, delta).terms((β1, β2))`; the force balance is
+    `eq_x & eq_y`, eq_c = T_c0 + T_c1 + LoadTerm(load, c, var=β_c) == 0."""
+
+    def __init__(self, stress: ViscousStress, c: int, d: int, var=None, scale=1.0):
+        super().__init__(var, scale)
+        self.stress, self.cd = stress, (int(c), int(d))
+
+    def _system(self, var, geom, dt):
+        K = self.stress.blocks(geom)[self.cd]
+        return sp.csr_matrix((-K.data, K.indices, K.indptr), shape=K.shape), None
+
+    @property
+    def _diffusionVars(self):
+        return [self.var]
+
+    def _getDiffusionGeomCoeff(self, var):
+        c, d = self.cd
+        return self._face_coeff(var, 1.0) if c == d else None  # the sign is what counts (n·Γ_cc·n ≥ 1)
+
+
+class ActiveStress:
+    """The cell forces of the active stress σa = −f I, f = δ η2 ρa − η1 ρm (eq 2.4a, D1 load
+    `model.load`), per cell ∮ σa n as `stress.loads` gives it, with its net force and torque.
+    `set_state(rho_a, rho_m, delta)` before each solve; computed once per geometry and state."""
+
+    def __init__(self, topo, model):
+        self.topo, self.model = topo, model
+        self._state, self._geom = None, None
+
+    def set_state(self, rho_a, rho_m, delta):
+        self._state, self._geom = (np.asarray(rho_a, float), np.asarray(rho_m, float), np.asarray(delta, float)), None
+
+    def compute(self, geom):
+        """(load (Nc, 2), net force (2,), net torque)."""
+        from .stress import active_stress, loads
+
+        if self._state is None:
+            raise ValueError("ActiveStress: call set_state(rho_a, rho_m, delta) before solving")
+        if self._geom is not geom:
+            self._value = loads(self.topo, geom, active_stress(*self._state, self.model), self.model.load)
+            self._geom = geom
+        return self._value
+
+
+class PrescribedForce:
+    """Given cell forces (Nc, 2) (∫ body force + ∮ traction per cell), for tests and user loads;
+    torque about the centroid from the cell centres."""
+
+    def __init__(self, load):
+        self.load = np.asarray(load, float)
+
+    def compute(self, geom):
+        xm = geom.centres - np.average(geom.centres, axis=0, weights=geom.volumes)
+        torque = float(np.sum(xm[:, 0] * self.load[:, 1] - xm[:, 1] * self.load[:, 0]))
+        return self.load, self.load.sum(0), torque
+
+
+class LoadTerm(FvTerm):
+    """Component c of the cell forces of `force` (an `ActiveStress` or `PrescribedForce`), an
+    explicit source in the force balance (no matrix)."""
+
+    def __init__(self, force, c: int, var=None, scale=1.0):
+        super().__init__(var, scale)
+        self.force, self.c = force, int(c)
+
+    def _system(self, var, geom, dt):
+        return None, -self.force.compute(geom)[0][:, self.c]
