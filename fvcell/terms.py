@@ -34,6 +34,31 @@ and `A == B` solves (L_A − L_B) ρ = b_A − b_B.
 >>> m1 = float(V @ rho.value)            # (m1 − m0)/τ = −2 m1: diffusion conserves, decay is implicit
 >>> bool(abs((m1 - m0) / 1e-2 + 2.0 * m1) < 1e-10 * m0)
 True
+
+Adding an equation to a run (notebook 05): a signal c made by actin and decaying,
+∂c/∂t + ∇·(cβ) = Dc Δc − k c + s ρa, conservative on the cell that moves with β. The stepper moves
+its mesh (`st.mesh`) to the new level; the signal's equation is solved there, backward Euler,
+with the production s ρa taken from the old level:
+
+>>> from fvcell.simulation import initial_stepper, make_setup
+>>> from fvcell.schemes import BE
+>>> st = initial_stepper(make_setup("paper-uniform", cells=300, dt=1e-3))
+>>> c = CellVariable(mesh=st.mesh, name="c", value=0.0)
+>>> k, s = 1.0, 2.0
+>>> mass, made = LagrangianTransientTerm(var=c), ExplicitReactionTerm(var=c)
+>>> signal = mass == ConsistentDiffusionTerm(0.1, var=c) + ImplicitReactionTerm(-k, var=c) + made
+>>> worst = 0.0
+>>> for _ in range(10):
+...     old = st.level
+...     new = st.step()
+...     Vc = old.geom.volumes * c.value                    # the signal's mass per cell at level n
+...     mass.set_history(BE.c, (Vc, None))
+...     made.set_history((1.0,), (s * old.geom.volumes * old.rho_a,))
+...     signal.solve(var=c, dt=st.dt, solver=JacobiBiCGSTAB())
+...     M0, M1, P = Vc.sum(), new.geom.volumes @ c.value, s * old.geom.volumes @ old.rho_a
+...     worst = max(worst, abs((M1 - M0) / st.dt - (P - k * M1)) / P)     # the mass balance of BE
+>>> bool(worst < 1e-12)
+True
 """
 from __future__ import annotations
 
