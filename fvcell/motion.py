@@ -174,7 +174,7 @@ def check_motion(old_points, new_points, triangles, dt, *, min_eigenvalue=MIN_EI
     >>> check_motion(x, -x, tri, 1e-3)   # reflected through the origin: same shape, same orientation
     Traceback (most recent call last):
     ...
-    fvcell.motion.MeshError: mesh motion too large: an eigenvalue of the deformation F = I + tau grad(beta) of cell 0 has real part -1 <= 0 (the step folds or reflects the cell); tau*max|grad beta| = 2 at tau = 0.001, while this velocity field allows a step of at most 2.57e-05 (bounds: eigenvalues of F with real part > 0, rotation <= 0.1 rad, area change <= 0.1 per step). Use a smaller --dt, or check the parameters: the flow may be unphysically fast
+    fvcell.motion.MeshError: mesh motion too large; an eigenvalue of the deformation F = I + tau grad(beta) of cell 0 has real part -1 <= 0 (the step folds or reflects the cell); tau*max|grad beta| = 2 at tau = 0.001, while this velocity field allows a step of at most 2.57e-05 (bounds: eigenvalues of F with real part > 0, rotation <= 0.1 rad, area change <= 0.1 per step). Use a smaller --dt, or check the parameters: the flow may be unphysically fast
     """
     m = motion_measures(old_points, new_points, triangles, dt, min_eigenvalue=min_eigenvalue,
                         max_rotation=max_rotation, max_area_change=max_area_change)
@@ -196,7 +196,7 @@ def check_motion(old_points, new_points, triangles, dt, *, min_eigenvalue=MIN_EI
                 f"1 +- {max_area_change:g})")
     strain = float(np.nanmax(m.strain)) if np.any(np.isfinite(m.strain)) else float("nan")
     dt_ok = float(np.nanmin(m.max_dt)) if np.any(np.isfinite(m.max_dt)) else float("nan")
-    raise MeshError(f"mesh motion too large{where}: {what}; tau*max|grad beta| = {strain:.3g} at tau = {dt:g}, "
+    raise MeshError(f"mesh motion too large{where}; {what}; tau*max|grad beta| = {strain:.3g} at tau = {dt:g}, "
                     f"while this velocity field allows a step of at most {dt_ok:.3g} (bounds: eigenvalues of F "
                     f"with real part > {min_eigenvalue:g}, rotation <= {max_rotation:g} rad, area change <= "
                     f"{max_area_change:g} per step). Use a smaller --dt, or check the parameters: the flow may be "

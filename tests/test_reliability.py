@@ -269,7 +269,7 @@ def test_motion_check_refuses_what_the_shape_check_lets_through(A, message):
     with pytest.raises(MeshError) as err:
         check_motion(p, new, t, 1e-3, where=" at step 3, t = 0.003")
     msg = str(err.value)
-    assert msg.startswith("mesh motion too large at step 3, t = 0.003: ") and message in msg, msg
+    assert msg.startswith("mesh motion too large at step 3, t = 0.003; ") and message in msg, msg
     G = (np.asarray(A) - np.eye(2)) / 1e-3
     assert f"tau*max|grad beta| = {np.linalg.norm(G, 2) * 1e-3:.3g} at tau = 0.001" in msg, msg
     with pytest.raises(MeshError):
@@ -319,7 +319,7 @@ def test_stepper_stops_a_contraction_through_the_centre_at_the_first_step():
             with pytest.raises(StepFailure) as err:
                 st.step()
             msg = str(err.value)
-            assert "mesh motion too large at step 1, t = 0.001: an eigenvalue" in msg and "real part -0.5" in msg, msg
+            assert "mesh motion too large at step 1, t = 0.001; an eigenvalue" in msg and "real part -0.5" in msg, msg
             assert "tau*max|grad beta| = 1.5 at tau = 0.001" in msg and "allows a step of at most 3.42e-05" in msg, msg
         else:
             st.step()
@@ -337,7 +337,7 @@ def test_cli_stops_an_unphysically_fast_contraction_at_the_first_step(tmp_path, 
 
     code = main(["run", *args, "--out", str(tmp_path / "r"), "--quiet"])
     err = capsys.readouterr().err
-    assert code == 1 and "mesh motion too large at step 1, t = 0.001: an eigenvalue" in err and message in err, err
+    assert code == 1 and "mesh motion too large at step 1, t = 0.001; an eigenvalue" in err and message in err, err
     assert "tau*max|grad beta| = " in err and "allows a step of at most" in err
     info = json.loads((tmp_path / "r" / "run.json").read_text())
     assert info["status"] == "failed" and info["steps_done"] == 0
