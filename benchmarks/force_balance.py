@@ -2,12 +2,13 @@
 
     python benchmarks/force_balance.py [--sizes 1000 5000 20000] [--fipy-sizes 1000 5000] [--steps 20]
 
-For each mesh size: the fast path cold (assembly + SuperLU factorisation + solve, given a Geometry)
-and warm (a moving-mesh sequence, x += τ P β with τ = 1e-3, reusing the kept factor), a breakdown
+For each mesh size: the loop's route (the FiPy equation eq_x & eq_y with fvcell's terms and the
+ViscousLU solver) cold (assembly + SuperLU factorisation + solve, given a Geometry) and warm (a
+moving-mesh sequence, x += τ P β with τ = 1e-3, reusing the kept factor), a breakdown
 (assembly, interface weights, loads, factorisation, triangular solves), the alternatives measured
 against it (deferred correction on the factored two-point part, with Richardson and with GMRES, to
 the same backward error; the bordered matrix factorised directly with its dense rows), cProfile
-top entries, and the FiPy path's sweeps (count, time per sweep, FiPy's matrix build per sweep).
+top entries, and the stock-FiPy oracle's sweeps (count, time per sweep, FiPy's matrix build per sweep).
 Writes results/benchmarks/force_balance.json. The machine may be shared: every time is the minimum
 over repeats, and the load average is recorded.
 """
@@ -32,6 +33,7 @@ from fvcell.geometry import Topology, geometry
 from fvcell.mesh import disk_mesh
 from fvcell.parameters import Initial, Model
 from fvcell.scenes import get_scene
+from fvcell.solvers import LU_OPTIONS, RTOL, ViscousLU
 
 OUT = Path(__file__).resolve().parents[1] / "results" / "benchmarks" / "force_balance.json"
 MODEL = Model(load="paper-weak-form")
@@ -84,7 +86,7 @@ def two_point(topo, op, g, pins):
 def deferred_correction(A, T, rhs, method):
     """Solve A X = rhs with the factor of T: Richardson (x += T⁻¹ r) or GMRES preconditioned by T⁻¹."""
     t0 = time.perf_counter()
-    lu = spla.splu(T, **fb.LU_OPTIONS)
+    lu = spla.splu(T, **LU_OPTIONS)
     anorm = np.max(abs(A).sum(axis=1))
     its, X = [], np.zeros_like(rhs)
     for k in range(rhs.shape[1]):
@@ -93,7 +95,7 @@ def deferred_correction(A, T, rhs, method):
             x = lu.solve(b)
             for it in range(1, 2000):
                 r = b - A @ x
-                if np.abs(r).max() <= fb.RTOL * (anorm * np.abs(x).max() + np.abs(b).max()):
+                if np.abs(r).max() <= RTOL * (anorm * np.abs(x).max() + np.abs(b).max()):
                     break
                 x += lu.solve(r)
             its.append(it)
@@ -114,19 +116,19 @@ def fast(n, steps):
     ra, rm, delta = state(g)
     t_op, _, op = best(lambda: fb.Operator(topo), 3)
 
-    def cold():
-        op.lu = None
-        return fb.solve(topo, g, ra, rm, delta, MODEL, cache=op)
+    def cold():  # a fresh solver: factorise
+        return fb.solve(topo, g, ra, rm, delta, MODEL)
 
     t_cold, med_cold, v = best(cold)
     w = fb.split_weights(topo, g, delta)[0]
     pin = np.zeros(2 * topo.n_cells)
-    fb.solve(topo, g, ra, rm, delta, MODEL, cache=op)
-    pin[op.pins] = 1.0
+    s0 = ViscousLU()
+    fb.solve(topo, g, ra, rm, delta, MODEL, solver=s0)
+    pin[s0.pins] = 1.0
     A = op.matrix(g, pin, w)
     R = fb.rigid_modes(g)
     rhs = np.column_stack([np.r_[v.load[:, 0], v.load[:, 1]], np.r_[g.volumes, g.volumes] * R[:, 2]])
-    t_factor, _, lu = best(lambda: spla.splu(A, **fb.LU_OPTIONS))
+    t_factor, _, lu = best(lambda: spla.splu(A, **LU_OPTIONS))
     parts = {
         "operator_build_once_s": t_op,
         "assembly_s": best(lambda: op.matrix(g, pin, w))[0],
@@ -151,25 +153,25 @@ def fast(n, steps):
         tb, _, lub = best(lambda: spla.splu(Kb, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1), 2)
         alt["bordered_direct_factorisation"] = {"seconds": tb, "factor_nnz": int(lub.L.nnz + lub.U.nnz)}
     # warm: a moving mesh, the kept factor reused
-    op2, pts, warm, its = fb.Operator(topo), d.points.copy(), [], []
+    kept, pts, warm, its = ViscousLU(), d.points.copy(), [], []
     geoms = []
     for _ in range(steps):
         g1 = geometry(topo, pts)
         geoms.append(g1)
-        vv = fb.solve(topo, g1, ra, rm, delta, MODEL, cache=op2)
+        vv = fb.solve(topo, g1, ra, rm, delta, MODEL, solver=kept)
         warm.append(vv.seconds)
         its.append(vv.iterations)
         pts = pts + 1e-3 * (g1.P @ vv.beta)
     prof_cold = profile(cold, 5)
-    op3 = fb.Operator(topo)
-    fb.solve(topo, geoms[0], ra, rm, delta, MODEL, cache=op3)
-    prof_warm = profile(lambda: [fb.solve(topo, gg, ra, rm, delta, MODEL, cache=op3) for gg in geoms[1:]], 1)
+    kept3 = ViscousLU()
+    fb.solve(topo, geoms[0], ra, rm, delta, MODEL, solver=kept3)
+    prof_warm = profile(lambda: [fb.solve(topo, gg, ra, rm, delta, MODEL, solver=kept3) for gg in geoms[1:]], 1)
     return {
         "cells": topo.n_cells,
         "cold_solve_s": {"min": t_cold, "median": med_cold},
         "warm_solve_s": {"min": float(np.min(warm[1:])), "median": float(np.median(warm[1:])),
                          "mean_including_refactorisations": float(np.mean(warm[1:]))},
-        "warm_iterations": its, "warm_stats": op2.stats,
+        "warm_iterations": its, "warm_stats": kept.stats,
         "breakdown": parts, "alternatives": alt,
         "profile_cold_top": prof_cold, "profile_warm_top": prof_warm,
     }
@@ -192,7 +194,7 @@ def fipy(n):
         hits = [c for name, c in cum.items() if name.endswith(key)]
         return hits[0][1] / hits[0][0] if hits else None
 
-    ref = fb.solve(topo, g, ra, rm, delta, MODEL, cache=fb.Operator(topo))
+    ref = fb.solve(topo, g, ra, rm, delta, MODEL)
     return {"cells": topo.n_cells, "sweeps": v.iterations, "seconds_profiled": v.seconds,
             "seconds_per_sweep": v.seconds / v.iterations,
             "fipy_sweep_per_call_s": per_call("fipy/terms/term.py:sweep"),

@@ -1,6 +1,7 @@
 """Per-step cost of the moving-mesh transport at ~1k, 5k, 20k cells: geometry rebuild (fvcell's
-arrays + operators, and FiPy's own `_setGeometry` for comparison), matrix build and solve for the
-two species. Writes results/benchmarks/transport.json. Run on an otherwise idle machine:
+arrays + operators; FiPy's own `_setGeometry` for comparison, and `FVMesh.set_geometry`, which the
+loop uses), matrix build and the solve through FiPy (`transport.solve`: the equation of fvcell's
+terms, Term.solve, Jacobi-BiCGSTAB) for the two species. Writes results/benchmarks/transport.json. Run on an otherwise idle machine:
 
     OMP_NUM_THREADS=1 python benchmarks/transport.py
 """
@@ -43,6 +44,7 @@ def main():
         row = {"cells": int(topo.n_cells),
                "geometry_ms": best(lambda: geometry(topo, pts)),
                "fipy_setGeometry_ms": best(lambda: fv.move(pts)),
+               "set_geometry_ms": best(lambda: fv.set_geometry(pts, g)),
                "matrix_build_ms": best(build),
                "solve_ms_per_species": best(lambda: transport.solve(SBDF2, 1e-3, g, gam, b)) - best(build)}
         row["transport_ms_two_species"] = 2 * (row["matrix_build_ms"] + row["solve_ms_per_species"])

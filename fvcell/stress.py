@@ -16,6 +16,7 @@ Interface vertices of δ (the ring r = l) interpolate side by side (`split_weigh
 """
 from __future__ import annotations
 
+import weakref
 from dataclasses import replace
 
 import numpy as np
@@ -190,3 +191,16 @@ class Operator:
         b = self.blocks(geom, weights)
         K = sp.bmat([[b[0, 0], b[0, 1]], [b[1, 0], b[1, 1]]], format="csc")
         return K if diagonal is None else (K + sp.diags(np.asarray(diagonal, float))).tocsc()
+
+
+_OPERATORS: dict = {}
+
+
+def operator(topo) -> Operator:
+    """The Operator of `topo`, built once and kept while `topo` lives (it holds index maps only)."""
+    key, hit = id(topo), _OPERATORS.get(id(topo))
+    if hit is not None and hit[0]() is topo:
+        return hit[1]
+    op = Operator(topo)
+    _OPERATORS[key] = (weakref.ref(topo, lambda _r, k=key: _OPERATORS.pop(k, None)), op)
+    return op

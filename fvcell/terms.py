@@ -314,9 +314,9 @@ class ViscousStress:
     used, for the vertex velocities P β."""
 
     def __init__(self, topo, delta=None):
-        from .stress import Operator
+        from .stress import operator
 
-        self.topo, self.op = topo, Operator(topo)
+        self.topo, self.op = topo, operator(topo)
         self.set_delta(delta)
 
     def set_delta(self, delta):

@@ -152,9 +152,9 @@ def _not_converged(v):
 
 
 @pytest.mark.parametrize("case, module, name, when, bad, message", [
-    ("nan", transport, "solve", 2 * 6 - 1, _nan, "is not finite at step 6, t = 0.006"),
-    ("negative", transport, "solve", 2 * 4, _negative, "rho_a = -0.001 below -1e-08 in cell 5 at step 4, t = 0.004"),
-    ("solver", force_balance, "solve", 8, _not_converged,
+    ("nan", transport.Transport, "myosin_step", 6, _nan, "is not finite at step 6, t = 0.006"),
+    ("negative", transport.Transport, "actin_step", 4, _negative, "rho_a = -0.001 below -1e-08 in cell 5 at step 4, t = 0.004"),
+    ("solver", force_balance.ForceBalance, "solve", 8, _not_converged,
      "force-balance solve did not converge (relative residual 1.00e-03 > 1e-08) at step 7, t = 0.007"),
 ])
 def test_mid_run_failure_stops_with_step_time_and_keeps_outputs(tmp_path, monkeypatch, case, module, name, when, bad,
@@ -176,19 +176,17 @@ def test_mid_run_failure_stops_with_step_time_and_keeps_outputs(tmp_path, monkey
 
 
 def test_tangled_mesh_stops_cleanly(tmp_path, monkeypatch):
-    real = force_balance.solve
+    real = force_balance.ForceBalance.solve
 
-    def swirling(topo, geom, *a, **k):
+    def swirling(self, *a, **k):
         from dataclasses import replace
 
-        v = real(topo, geom, *a, **k)
-        pts = np.zeros((topo.n_vertices, 2))
-        pts[geom.a], pts[geom.b] = geom.midpoints - 0.5 * geom.lengths[:, None] * geom.tangents, \
-            geom.midpoints + 0.5 * geom.lengths[:, None] * geom.tangents
+        v = real(self, *a, **k)
+        pts = self.mesh.geom.points
         r2 = np.sum(pts**2, 1)
         return replace(v, vertex=400 * r2[:, None] * np.column_stack([-pts[:, 1], pts[:, 0]]))
 
-    monkeypatch.setattr(force_balance, "solve", swirling)
+    monkeypatch.setattr(force_balance.ForceBalance, "solve", swirling)
     out = tmp_path / "tangle"
     with pytest.raises(fvcell.RunError) as err:
         fvcell.run("paper-uniform", cells=300, t_end=0.1, out=out)
