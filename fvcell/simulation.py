@@ -195,7 +195,11 @@ def run(scene: str | None = None, params: Parameters | None = None, *, out=None,
         if out is not None and overwrite:
             output.remove_run_files(out)
         if link_latest is not None and out is not None:
-            output.point_latest(link_latest, out)
+            said = output.point_latest(link_latest, out)
+            if "renamed" in said:
+                import logging
+
+                logging.getLogger("fvcell").warning(f"fvcell: {said}")
         return _run_loop(setup, out, resume, progress, figures, assembly, command, changed, data if resume else None)
     finally:
         if lock is not None:
