@@ -146,7 +146,7 @@ def snapshot_steps(steps: int, count: int = 5) -> set:
 
 
 def run(scene: str | None = None, params: Parameters | None = None, *, out=None, progress: bool = False,
-        figures: bool = True, assembly: str = "fast", command: str | None = None, mesh=None, resume=None,
+        figures: bool = True, command: str | None = None, mesh=None, resume=None,
         overwrite: bool = False, link_latest=None, **overrides) -> Result:
     """Run `scene` (default paper-uniform) to t_end. `overrides`: any parameter by name (e.g.
     t_end=1.0, rho_tot=16).
@@ -200,23 +200,22 @@ def run(scene: str | None = None, params: Parameters | None = None, *, out=None,
                 import logging
 
                 logging.getLogger("fvcell").warning(f"fvcell: {said}")
-        return _run_loop(setup, out, resume, progress, figures, assembly, command, changed, data if resume else None)
+        return _run_loop(setup, out, resume, progress, figures, command, changed, data if resume else None)
     finally:
         if lock is not None:
             lock.release()
 
 
-def _run_loop(setup, out, resume, progress, figures, assembly, command, changed, data) -> Result:
+def _run_loop(setup, out, resume, progress, figures, command, changed, data) -> Result:
     """The time loop of `run` (inputs validated, output folder locked)."""
     from . import checkpoint, output
 
     if resume is not None:
         flow = ForceBalanceFlow(setup.topo, setup.params.model, setup.delta0)
-        kw = {"assembly": assembly} if "assembly" in getattr(Stepper, "__dataclass_fields__", {}) else {}
         stepper = Stepper.restore(setup.topo, data, setup.params.model, setup.params.numerics.dt, flow,
-                                  scheme=setup.params.numerics.scheme, **kw)
+                                  scheme=setup.params.numerics.scheme)
     else:
-        stepper = initial_stepper(setup, assembly)
+        stepper = initial_stepper(setup)
     scene = setup.scene.name
     p = setup.params
     steps, n0 = p.numerics.steps, stepper.level.n
