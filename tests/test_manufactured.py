@@ -182,7 +182,8 @@ def test_myosin_manufactured_solution_converges(motion):
 # ------------------------------------------------------------------------------------------------
 # the lagged myosin coefficient (eq 3.38a): Γ frozen at ρaⁿ while ρa changes in time
 
-def lag_run(dt, T=0.1, cells=500):
+@lru_cache(maxsize=None)
+def lag_run(dt, T=0.1, cells=300):
     """Stepper on a fixed disk, no reactions, actin diffusing (d = 0.4) from a smooth non-uniform
     state, so Γ(ρa) changes at a rate O(1); returns the levels (ρa, ρm) and the volumes."""
     d, topo = case(cells)
@@ -217,8 +218,8 @@ def own_myosin(topo, g, m, levels, dt, coefficient):
 
 def test_stepper_myosin_step_is_eq_3_38a_with_the_lagged_coefficient():
     """The stepper's myosin equals 3.38a redone with Γ(ρaⁿ) to round-off, and differs from the
-    variants with Γ(ρa^{n+1}) by O(τ) (measured 2.6e-4 max at τ = 2.5e-3; a stepper that used ρa^{n+1},
-    the wrong level, or the actin diffusivity fails the first assertion)."""
+    variant with Γ(ρa^{n+1}) by O(τ) (measured: 0 and 7.4e-5 max at τ = 2.5e-3, 300 cells; a stepper
+    that used ρa^{n+1}, ρm, the wrong level, or the actin diffusivity fails the first assertion)."""
     dt = 2.5e-3
     topo, g, m, levels = lag_run(dt)
     mine = own_myosin(topo, g, m, levels, dt, "lagged")
@@ -244,9 +245,12 @@ def lag_errors(coefficient):
 
 
 def test_time_order_of_the_lagged_myosin_coefficient():
-    """Measured time order of myosin with the paper's Γ(ρaⁿ) (eq 3.38a) against the τ = T/1280 run:
-    first order (fitted 1.0), against second order (2.0) with the extrapolated coefficient
-    Γ(2ρaⁿ − ρaⁿ⁻¹) on the same ρa; actin, with a constant coefficient, is second order."""
+    """Measured time order of myosin with the paper's Γ(ρaⁿ) (eq 3.38a) against the τ = T/1280 run
+    (T = 0.1, 300 cells, fixed disk, ρa diffusing): first order. RMS errors at τ = 1e-2 / 5e-3 /
+    2.5e-3 / 1.25e-3: 8.5e-5 / 4.4e-5 / 2.2e-5 / 1.09e-5 (fitted 0.99; ρm varies by ±0.5). With the
+    extrapolated coefficient Γ(2ρaⁿ − ρaⁿ⁻¹) on the same ρa: 2.95e-5 / 7.2e-6 / 1.8e-6 / 4.5e-7
+    (fitted 2.02). The paper's scheme is kept (the mesh update x + τβ is first order too); the test
+    pins the measured orders so that a change of either shows."""
     rows = {c: lag_errors(c) for c in ("stepper", "extrapolated")}
     orders = {c: float(np.polyfit(np.log([r[0] for r in v]), np.log([r[1] for r in v]), 1)[0]) for c, v in rows.items()}
     for c, v in rows.items():
