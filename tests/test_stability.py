@@ -270,7 +270,8 @@ def test_rho_tot_16_long_run(t_end):
           f"min quality {ref['min_quality'][0]:.3f} -> {ref['min_quality'].min():.3f}")
     assert ref["area"][-1] > 1.01 * ref["area"][0]
     assert e < 4e-4
-    assert ref["min_quality"].min() > 0.5 * ref["min_quality"][0]
+    # measured at T = 1: 0.840 -> 0.825 (ratio 0.982); T = 8 (slow) not measured here: half
+    assert ref["min_quality"].min() > (0.9 if t_end <= 1.0 else 0.5) * ref["min_quality"][0]
 
 
 # --- strong contraction -----------------------------------------------------------------------
@@ -393,8 +394,9 @@ def test_coarse_mesh_300_cells(scheme, dt):
 @pytest.mark.parametrize("t_end", [2.0, pytest.param(8.0, marks=pytest.mark.slow)])
 def test_long_run_mesh_quality(t_end):
     """paper-uniform, rho_tot = 10, sbdf2 at 2e-3 to T: completes, no period-2 growth, myosin mass to
-    round-off, and the minimum shape quality never falls below half its initial value (it is tracked
-    every step; the run would stop at 0.05)."""
+    round-off, and the minimum shape quality stays within 10 % of its initial value at T = 2 (measured
+    0.840 -> 0.825, ratio 0.982; was "above half") and above half of it at T = 8 (slow; tracked every
+    step; the run would stop at 0.05)."""
     s, err = run(dt=2e-3, t_end=t_end)
     assert err is None, err
     assert_sane(s)
@@ -402,4 +404,4 @@ def test_long_run_mesh_quality(t_end):
     q = s["min_quality"]
     k = np.linspace(0, len(q) - 1, 5).astype(int)
     print(f"\nT={t_end:g}: min quality at t = {np.round(s['t'][k], 2)}: {np.round(q[k], 3)}; area {s['area'][-1]:.4f}")
-    assert q.min() > 0.5 * q[0]
+    assert q.min() > (0.9 if t_end <= 2.0 else 0.5) * q[0]
