@@ -14,6 +14,21 @@ import time
 from pathlib import Path
 
 
+def fipy_share(stats, steps) -> dict:
+    """From a cProfile of `steps` steps: ms per step spent in FiPy's own code (self time of
+    functions in the fipy package), under FiPy's Term.solve (cumulative: FiPy's assembly, fvcell's
+    terms' matrices and the solvers), and in all (profiled)."""
+    own = under = total = 0.0
+    for (path, _line, name), (_cc, _nc, tt, ct, _callers) in stats.stats.items():
+        total += tt
+        if "/fipy/" in path:
+            own += tt
+            if path.endswith("terms/term.py") and name == "solve":
+                under += ct
+    return {"fipy_own_code_ms_per_step": 1e3 * own / steps, "under_fipy_term_solve_ms_per_step": 1e3 * under / steps,
+            "profiled_ms_per_step": 1e3 * total / steps}
+
+
 def step_benchmark(cells: int = 5000, steps: int = 200, out="results/benchmarks/step.json", profile: bool = True) -> str:
     from .simulation import initial_stepper, make_setup, row
 
@@ -42,10 +57,15 @@ def step_benchmark(cells: int = 5000, steps: int = 200, out="results/benchmarks/
             st.step()
         pr.disable()
         s = io.StringIO()
-        pstats.Stats(pr, stream=s).sort_stats("tottime").print_stats(12)
+        stats = pstats.Stats(pr, stream=s)
+        stats.sort_stats("tottime").print_stats(12)
         result["profile_top"] = [ln for ln in s.getvalue().splitlines() if ln.strip()][-14:]
+        result["fipy_share"] = fipy_share(stats, 20)
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2))
+    share = result.get("fipy_share", {})
+    fipy = (f"; FiPy's own code {share['fipy_own_code_ms_per_step']:.1f} ms/step, under Term.solve "
+            f"{share['under_fipy_term_solve_ms_per_step']:.1f} of {share['profiled_ms_per_step']:.1f} profiled") if share else ""
     return f"{result['cells']} cells: {result['ms_per_step']:.1f} ms/step " + \
-        ", ".join(f"{k} {v:.1f}" for k, v in split.items()) + f"; written to {path}"
+        ", ".join(f"{k} {v:.1f}" for k, v in split.items()) + fipy + f"; written to {path}"

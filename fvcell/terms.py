@@ -132,6 +132,9 @@ class FvTerm(_UnaryTerm):
     def __neg__(self):
         return self._scaled(-1.0)
 
+    def copy(self):
+        return self._scaled(1.0)
+
     def __mul__(self, other):
         if np.ndim(other) != 0:
             raise TypeError(f"{type(self).__name__} can be multiplied by a number only")
