@@ -103,7 +103,8 @@ class ForceBalanceFlow:
         return Flow(beta=v.beta, vertex=v.vertex, net_force=tuple(v.net_force), net_torque=v.net_torque)
 
 
-def initial_stepper(setup: Setup, assembly=None) -> Stepper:  # TODO(lead): drop `assembly` once run() no longer passes it
+def initial_stepper(setup: Setup) -> Stepper:
+    """The stepper at t = 0: the scene's initial fields at the cell centroids, the force-balance flow."""
     p = setup.params
     c = setup.disk.points[setup.topo.triangles].mean(1)
     ra = setup.scene.rho_a0(c[:, 0], c[:, 1], p.initial)
