@@ -26,7 +26,7 @@ from .fvmesh import FVMesh
 from .geometry import Geometry, Topology, geometry
 from .kinetics import myosin_diffusivity, reaction, rho_cyt
 from .motion import advance, check_mesh, vertex_velocity
-from .schemes import BE, SCHEMES, first_step
+from .schemes import SCHEMES, first_step
 
 
 @dataclass(frozen=True)

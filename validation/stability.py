@@ -37,8 +37,10 @@ D7 predictions (model notes): sbdf2 limit 4/(3|λ|) with λ the uniform-mode rat
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
+
+from .execution import command_line, default_executor, executor_or_default, load_string, single_thread
+from .oscillation import OSC_BOUND, period2
 
 RHO_TOTS = (5.0, 10.0, 16.0)
 SCHEME_NAMES = ("sbdf2", "sbdf2-decay", "sbdf2-stiff")
@@ -49,35 +51,9 @@ PREDICTED = {  # (scheme, rho_tot) -> (tau, reason)
     ("sbdf2-decay", 16.0): (1.2e-2, "explicit remainder -(k3 rho^2/(1+rho^2)+k4) = -428 with IMEX-SBDF2 (issue)"),
 }
 FINE_DT = 2.5e-4
-OSC_BOUND = 1e-3          # period-2 amplitude bound (relative to the actin mass), criterion (b)
 AREA_BOUND = 1e-2         # criterion (c)
 ACCURATE_BOUND = 1e-3     # the accuracy reported beside the limit
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS",
-               "NUMEXPR_NUM_THREADS")
-
-
-def single_thread() -> None:
-    """Set the BLAS/OpenMP thread variables to 1 (effective if numpy is not imported yet)."""
-    for v in THREAD_VARS:
-        os.environ[v] = "1"
-
-
 # --- the criteria ---------------------------------------------------------------------------
-
-def period2(t, y):
-    """(max over the 2nd half, max over the 3rd quarter, max over the last quarter) of the period-2
-    amplitude |y_{n+2} − 3y_{n+1} + 3y_n − y_{n−1}|/8, relative to mean |y|."""
-    import numpy as np
-
-    t, y = np.asarray(t, float), np.asarray(y, float)
-    if len(y) < 12:
-        return 0.0, 0.0, 0.0
-    p = np.abs(y[3:] - 3 * y[2:-1] + 3 * y[1:-2] - y[:-3]) / 8 / max(np.mean(np.abs(y)), 1e-300)
-    tm, T = t[1:-2], t[-1]
-    half, q3, q4 = tm >= T / 2, (tm >= T / 2) & (tm < 0.75 * T), tm >= 0.75 * T
-    f = lambda m: float(p[m].max()) if m.any() else 0.0
-    return f(half), f(q3), f(q4)
-
 
 TRANSIENT = 0.1           # the initial actin transient is over by then (rates ~500): later errors apart
 
@@ -211,7 +187,6 @@ def stability_map(rho_tots=RHO_TOTS, schemes=SCHEME_NAMES, *, cells=500, t_end=1
                   scene="paper-uniform", executor=None, accuracy_taus=(1e-3, 2e-3, 4e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1)):
     """Run the whole map; `executor` is any concurrent.futures.Executor (default: a local process
     pool, see validation.work_precision.default_executor). Returns (rows, accuracy)."""
-    from .work_precision import executor_or_default
 
     with executor_or_default(executor) as ex:
         fines = dict(zip(rho_tots, ex.map(fine_run, [dict(rho_tot=r, cells=cells, t_end=t_end, scene=scene)
@@ -329,7 +304,6 @@ def add_arguments(p):
 
 
 def main(args, argv=None) -> int:
-    from .work_precision import command_line, default_executor, load_string
 
     cmd = command_line("stability", argv)
     load = args.load_note or load_string()

@@ -52,13 +52,12 @@ from __future__ import annotations
 
 import math
 import os
-import shlex
-import sys
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
-from .stability import THREAD_VARS, single_thread
+from .execution import (command_line, default_executor, executor_or_default, load_string,  # noqa: F401
+                        numpy_preloaded, single_thread)
+from .oscillation import OSC_BOUND, period2
 
 METHODS = ("fvcell", "fvcell-stiff", "fem")
 SCHEME_OF = {"fvcell": "sbdf2", "fvcell-stiff": "sbdf2-stiff", "fem": "sbdf2"}
@@ -79,70 +78,6 @@ CSV_COLUMNS = ("scene", "method", "scheme", "target_cells", "cells", "dt", "t_en
                "wall_time", "wall_times", "area_error", "actin_mass_error", "area_error_late",
                "actin_mass_error_late", "area_T", "actin_mass_T",
                "myosin_drift", "min_quality", "threads", "numpy_preloaded", "message")
-
-
-# --- executors ------------------------------------------------------------------------------
-
-_NUMPY_AT_START = None   # was numpy imported in this worker before it set the thread variables?
-
-
-def _init_worker():
-    """Worker initializer: note whether numpy is already imported, then set one thread."""
-    global _NUMPY_AT_START
-    _NUMPY_AT_START = "numpy" in sys.modules
-    single_thread()
-
-
-def _spawn_context():
-    import multiprocessing as mp
-
-    return mp.get_context("spawn")
-
-
-class SingleThreadPool:
-    """A local ProcessPoolExecutor (spawned workers) whose workers run one BLAS/OpenMP thread.
-
-    The thread variables are set in this process's environment while the pool lives (workers are
-    spawned on demand and inherit it before importing numpy) and restored on shutdown."""
-
-    def __new__(cls, workers=None):
-        from concurrent.futures import ProcessPoolExecutor
-
-        class _Pool(ProcessPoolExecutor):
-            def shutdown(self, *a, **k):
-                try:
-                    super().shutdown(*a, **k)
-                finally:
-                    for v, old in self._saved_env.items():
-                        if old is None:
-                            os.environ.pop(v, None)
-                        else:
-                            os.environ[v] = old
-
-        saved = {v: os.environ.get(v) for v in THREAD_VARS}
-        single_thread()
-        pool = _Pool(max_workers=workers or os.cpu_count() or 1, mp_context=_spawn_context(),
-                     initializer=_init_worker)
-        pool._saved_env = saved
-        return pool
-
-
-def default_executor(workers=None):
-    """The default Executor: `SingleThreadPool(workers)` (workers default: the CPU count)."""
-    return SingleThreadPool(workers)
-
-
-@contextmanager
-def executor_or_default(executor=None):
-    """Yield `executor`, or a default pool that is shut down afterwards."""
-    if executor is not None:
-        yield executor
-        return
-    ex = default_executor()
-    try:
-        yield ex
-    finally:
-        ex.shutdown()
 
 
 # --- the runs -------------------------------------------------------------------------------
@@ -181,10 +116,7 @@ def _grid(t_end):
 
 def run_case(case: dict) -> dict:
     """Worker: one run (repeated), returning a plain dict (CSV row + the curves on the error grid)."""
-    global _NUMPY_AT_START
-    if _NUMPY_AT_START is None:  # no initializer ran (e.g. a Dask worker): the first task checks
-        _NUMPY_AT_START = "numpy" in sys.modules
-    preloaded = _NUMPY_AT_START
+    preloaded = numpy_preloaded()
     single_thread()
     import numpy as np
 
@@ -223,7 +155,6 @@ def run_case(case: dict) -> dict:
         raise RuntimeError("series not recorded on the error grid")
     curves = {q: [float(v) for v in np.asarray(series[q])[idx]] for q in QUANTITIES}
     mm = np.asarray(series["myosin_mass"])
-    from .stability import period2
 
     row["osc_full"] = period2(series["t"], series["actin_mass"])[0]
     row.update(cells=int(cells), repeats=len(walls), wall_time=float(min(walls)),
@@ -310,7 +241,6 @@ def flag_unstable(r):
     dt = 4e-3, an odd stride, so a period-2 mode shows) and turn status "ok" into "unstable" when it
     exceeds validation.stability.OSC_BOUND: such runs completed but are garbage (2-SBDF beyond its
     limit); they are kept in the table and left out of the fronts."""
-    from .stability import OSC_BOUND, period2
 
     if r["status"] not in ("ok", "unstable") or not r.get("curves"):
         r.setdefault("osc", math.nan)
@@ -555,19 +485,6 @@ def report_from_json(path, out, command, load=""):
 
 
 # --- command line (registered in validation/__main__.py) --------------------------------------
-
-def command_line(sub, argv):
-    args = [] if argv is None else [a for a in argv if a != sub]
-    return "python -m validation " + " ".join([sub] + [shlex.quote(a) for a in args])
-
-
-def load_string() -> str:
-    try:
-        l1, l5, l15 = os.getloadavg()
-        return f"load average {l1:.2f} / {l5:.2f} / {l15:.2f} (1/5/15 min) on {os.cpu_count()} cores at the start"
-    except OSError:
-        return ""
-
 
 def add_arguments(p):
     p.add_argument("scenes", nargs="*", default=list(SCENES), help=f"scenes (default: {' '.join(SCENES)})")
