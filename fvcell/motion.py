@@ -135,7 +135,11 @@ def motion_measures(old_points, new_points, triangles, dt, *, min_eigenvalue=MIN
     min_real = np.where(disc >= 0, 0.5 * tr - root, 0.5 * tr)
     rotation = np.arctan2(f10 - f01, tr)
     D = F - np.eye(2)
-    strain = np.linalg.norm(D, ord=2, axis=(1, 2))
+    # ‖D‖₂ of a 2×2 matrix in closed form (σ_max² = (‖D‖_F² + √(‖D‖_F⁴ − 4 det² D))/2): a batched SVD
+    # cost 2.5 ms a step at 5k cells
+    fro2 = np.sum(D * D, axis=(1, 2))
+    ddet = D[:, 0, 0] * D[:, 1, 1] - D[:, 0, 1] * D[:, 1, 0]
+    strain = np.sqrt(0.5 * (fro2 + np.sqrt(np.maximum(fro2 * fro2 - 4 * ddet * ddet, 0.0))))
     # the velocity gradient and the largest step for each bound
     G = D / dt
     g00, g01, g10, g11 = G[:, 0, 0], G[:, 0, 1], G[:, 1, 0], G[:, 1, 1]
