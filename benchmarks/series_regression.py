@@ -4,7 +4,8 @@ compare two such sets column by column.
     python benchmarks/series_regression.py run DIR [--cells 1000] [--t-end 0.3]
     python benchmarks/series_regression.py compare DIR_BEFORE DIR_AFTER [--tol 1e-10]
 
-`run` writes DIR/<load>_<scheme>.csv (the 13 series columns, one row per step). To get the "before"
+`run` writes DIR/<load>_<scheme>.csv (the 13 series columns, one row per step) for the 6 pairs, and
+one run of the polarized scene with the current-radius periphery (D4) and friction ξ = 0.01 (D2). To get the "before"
 set of an older commit, run it from a worktree of that commit:
 `git worktree add /tmp/before <commit>; PYTHONPATH=/tmp/before python benchmarks/series_regression.py run /tmp/series-before`.
 `compare` prints, per file and column, max|a − b| / max|b|, and exits 1 if any exceeds --tol.
@@ -23,6 +24,9 @@ import numpy as np
 LOADS = ("total-stress", "paper-weak-form")
 SCHEMES = ("sbdf2", "sbdf2-decay", "sbdf2-stiff")
 SMALL = 1e-3
+# the other physics switches: the polarized scene with the current-radius periphery and friction
+EXTRA = {"polarized_current-radius_friction": ("paper-polarized", dict(load="paper-weak-form", periphery="current-radius",
+                                                                       xi=0.01))}
 
 
 def run(out: Path, cells: int, t_end: float):
@@ -30,13 +34,13 @@ def run(out: Path, cells: int, t_end: float):
     from fvcell.diagnostics import COLUMNS
 
     out.mkdir(parents=True, exist_ok=True)
-    for load in LOADS:
-        for scheme in SCHEMES:
-            r = fvcell.run("paper-uniform", cells=cells, t_end=t_end, dt=1e-3, load=load, scheme=scheme)
-            a = np.column_stack([r.series[c] for c in COLUMNS])
-            np.savetxt(out / f"{load}_{scheme}.csv", a, delimiter=",", header=",".join(COLUMNS), comments="",
-                       fmt="%.17g")
-            print(f"{load} {scheme}: {len(a)} rows, area {a[0, 1]:.6f} -> {a[-1, 1]:.6f}", flush=True)
+    runs = {f"{load}_{scheme}": ("paper-uniform", dict(load=load, scheme=scheme)) for load in LOADS for scheme in SCHEMES}
+    runs.update(EXTRA)
+    for name, (scene, kw) in runs.items():
+        r = fvcell.run(scene, cells=cells, t_end=t_end, dt=1e-3, **kw)
+        a = np.column_stack([r.series[c] for c in COLUMNS])
+        np.savetxt(out / f"{name}.csv", a, delimiter=",", header=",".join(COLUMNS), comments="", fmt="%.17g")
+        print(f"{name}: {len(a)} rows, area {a[0, 1]:.6f} -> {a[-1, 1]:.6f}", flush=True)
 
 
 def compare(before: Path, after: Path, tol: float, abs_tol: float = 1e-14) -> int:
