@@ -172,6 +172,14 @@ class FvTerm(_UnaryTerm):
         return f"{type(self).__name__}(scale={self.coeff:g}{v})"
 
 
+def _diag(values) -> sp.csr_matrix:
+    """diag(values) as CSR, built directly (scipy's sp.diags costs ~0.5 ms at 5k cells)."""
+    v = np.asarray(values, float)
+    n = len(v)
+    idx = np.arange(n, dtype=np.int32)
+    return sp.csr_matrix((v, idx, np.arange(n + 1, dtype=np.int32)), shape=(n, n))
+
+
 def _needs_dt(term, dt):
     if dt is None or not dt > 0:
         raise ValueError(f"{type(term).__name__} needs the time step: solve with dt > 0 (got dt = {dt!r})")
@@ -206,7 +214,7 @@ class ConsistentDiffusionTerm(FvTerm):
 
 def diffusion_matrix(g, gamma_face) -> sp.csr_matrix:
     """K (Nc × Nc) = C diag(Γ_f |f|) G_n: (K u)_i = Σ_faces Γ_f |f| (∇u)_f·n_f, the consistent flux."""
-    return (g.C @ sp.diags(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()
+    return (g.C @ _diag(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()
 
 
 class LagrangianTransientTerm(FvTerm):
@@ -235,7 +243,7 @@ class LagrangianTransientTerm(FvTerm):
         for ck, m in zip(c[1:], masses):
             if ck:
                 b -= ck * m / dt
-        return sp.diags(c[0] * geom.volumes / dt, format="csr"), b
+        return _diag(c[0] * geom.volumes / dt), b
 
     def _getTransientGeomCoeff(self, var):
         c = self.state["c"]
@@ -254,7 +262,8 @@ class ImplicitReactionTerm(FvTerm):
         self.state = {"rate": rate}
 
     def _system(self, var, geom, dt):
-        return sp.diags(np.asarray(self.state["rate"], float) * geom.volumes, format="csr"), None
+        rate = np.broadcast_to(np.asarray(self.state["rate"], float), geom.volumes.shape)
+        return _diag(rate * geom.volumes), None
 
 
 class ExplicitReactionTerm(FvTerm):

@@ -66,11 +66,11 @@ def rhs(scheme, dt, masses, reactions):
 class Transport:
     """The myosin and actin equations on the FVMesh `mesh`, for the actin split `implicit` of the
     scheme ("none", "decay", "decay+nonlocal"; `fvcell.schemes`). Attributes a user may reuse:
-    rho_m, rho_a (CellVariables), gamma_m (FaceVariable Γm), myosin, actin (the equations), and
+    rho_m, rho_a (CellVariables), gamma_m (Γm per face, an array), myosin, actin (the equations), and
     their solvers myosin_solver, actin_solver."""
 
     def __init__(self, mesh, model, implicit: str, *, rtol: float = 1e-15):
-        from fipy import CellVariable, FaceVariable
+        from fipy import CellVariable
 
         from .schemes import IMPLICIT
 
@@ -79,7 +79,7 @@ class Transport:
         self.mesh, self.model, self.implicit = mesh, model, implicit
         self.rho_m = CellVariable(mesh=mesh, name="rho_m", value=0.0)
         self.rho_a = CellVariable(mesh=mesh, name="rho_a", value=0.0)
-        self.gamma_m = FaceVariable(mesh=mesh, value=1.0)
+        self.gamma_m = np.ones(mesh.numberOfFaces)  # Γm per face, updated in place each step
         self.mass_m = LagrangianTransientTerm(var=self.rho_m)
         self.myosin = self.mass_m == ConsistentDiffusionTerm(coeff=self.gamma_m, var=self.rho_m)
         self.myosin_solver = JacobiBiCGSTAB(rtol, name="transport")
@@ -102,7 +102,7 @@ class Transport:
         """ρm^{n+1} on the mesh as it is now: masses = (Vρm)ⁿ, (Vρm)ⁿ⁻¹; Γm on faces (eq 3.38a)."""
         from .fvmesh import refresh_terms
 
-        self.gamma_m.value = gamma_face
+        self.gamma_m[:] = gamma_face
         self.mass_m.set_history(scheme.c, masses)
         refresh_terms(self.myosin)
         self.myosin.solve(var=self.rho_m, dt=dt, solver=self.myosin_solver)
