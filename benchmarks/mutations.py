@@ -16,8 +16,11 @@ PYTHONPATH pointing at it (which takes precedence over the editable install). Te
 order of TESTS with -x, so the test named is the first of the subset that fails.
 
 Mutations are data (MUTATIONS): id, file, the exact old snippet (it must occur exactly once), the new
-snippet, and what it means. They are written against the numerics as of commit 45de28d (plus the
-issue-16 tests); when the code is rewritten, update the snippets that stop applying.
+snippet, and what it means. They are written against the numerics after the FiPy-engine change
+(commit 1befd7a: the loads in stress.py, the terms in terms.py, the solvers in solvers.py); the
+first run, before that change (commit 24d03b6), used the same mutations at their old places
+(force_balance.py, transport.py) and is kept in docs/mutations.md. When the code is rewritten again,
+update the snippets that stop applying.
 """
 from __future__ import annotations
 
@@ -54,13 +57,13 @@ MUTATIONS = [
              "return 1.0 / (1.0 + model.a * np.asarray(rho_a, float))",
              "return 1.0 / (1.0 + 0.5 * model.a * np.asarray(rho_a, float))",
              "myosin diffusivity 1/(1 + aρa) changed to 1/(1 + 0.5aρa) (kinetics.myosin_diffusivity)"),
-    Mutation("issue-paper-boundary-cell", "fvcell/force_balance.py",
+    Mutation("issue-paper-boundary-cell", "fvcell/stress.py",
              "ff[bnd] = 0.5 * (fv[geom.a[bnd]] + fv[geom.b[bnd]])", "ff[bnd] = f[topo.left[bnd]]",
-             "paper-weak-form boundary face value of f taken from the cell instead of interpolated (force_balance.loads)"),
-    Mutation("issue-active-one-sided", "fvcell/force_balance.py",
+             "paper-weak-form boundary face value of f taken from the cell instead of interpolated (stress.loads)"),
+    Mutation("issue-active-one-sided", "fvcell/stress.py",
              "ff[interior] = 0.5 * (f[topo.left[interior]] + f[topo.right[interior]])",
              "ff[interior] = f[topo.left[interior]]",
-             "interior face value of the active stress taken one-sided (force_balance.loads)"),
+             "interior face value of the active stress taken one-sided (stress.loads)"),
     Mutation("issue-centre-weights", "fvcell/geometry.py",
              "cen = points[tri].mean(1)",
              "cen = 0.4 * points[tri[:, 0]] + 0.3 * points[tri[:, 1]] + 0.3 * points[tri[:, 2]]",
@@ -81,24 +84,25 @@ MUTATIONS = [
     Mutation("geometry-interp-unweighted", "fvcell/geometry.py",
              "w = 1.0 / np.sum(dx * dx, 1)\n    basis", "w = 1.0 / np.sqrt(np.sum(dx * dx, 1))\n    basis",
              "vertex interpolation weights 1/|x_c − x_v| instead of 1/|x_c − x_v|² (geometry.interpolation; still linear-exact)"),
-    Mutation("transport-no-lengths", "fvcell/transport.py",
-             "return (g.C @ sp.diags(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()",
-             "return (g.C @ sp.diags(np.asarray(gamma_face) * np.mean(g.lengths)) @ g.Gn).tocsr()",
-             "diffusive flux with the mean face length instead of each face's |f| (transport.diffusion_matrix)"),
+    Mutation("transport-no-lengths", "fvcell/terms.py",
+             "return (g.C @ _diag(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()",
+             "return (g.C @ _diag(np.asarray(gamma_face) * np.mean(g.lengths)) @ g.Gn).tocsr()",
+             "diffusive flux with the mean face length instead of each face's |f| (terms.diffusion_matrix, "
+             "the ConsistentDiffusionTerm of both species)"),
     Mutation("transport-decay-half", "fvcell/transport.py",
-             "A0 = (sp.diags(scheme.c[0] * V / dt + model.e * V) - diffusion_matrix(g, gamma_face)).tocsr()",
-             "A0 = (sp.diags(scheme.c[0] * V / dt + 0.5 * model.e * V) - diffusion_matrix(g, gamma_face)).tocsr()",
-             "implicit actin decay with e/2 (transport.solve_actin, the decay and stiff schemes)"),
-    Mutation("force-balance-eta1-sign", "fvcell/force_balance.py",
+             "right = right + ImplicitReactionTerm(-model.e, var=self.rho_a)",
+             "right = right + ImplicitReactionTerm(-0.5 * model.e, var=self.rho_a)",
+             "implicit actin decay with e/2 (transport.Transport, the decay and stiff schemes)"),
+    Mutation("force-balance-eta1-sign", "fvcell/stress.py",
              "- model.eta1 * np.asarray(rho_m, float)", "+ model.eta1 * np.asarray(rho_m, float)",
-             "sign of the myosin contractility in f = δη2ρa − η1ρm flipped (force_balance.active_stress)"),
-    Mutation("force-balance-no-split", "fvcell/force_balance.py",
-             "w = split_weights(topo, geom, np.zeros(nc) if delta is None else delta)[0]",
-             "w = split_weights(topo, geom, np.zeros(nc))[0]",
-             "interface vertices of δ no longer interpolated side by side (force_balance._solve_load)"),
-    Mutation("force-balance-no-rotation-multiplier", "fvcell/force_balance.py",
+             "sign of the myosin contractility in f = δη2ρa − η1ρm flipped (stress.active_stress)"),
+    Mutation("force-balance-no-split", "fvcell/terms.py",
+             "delta = np.zeros(self.topo.n_cells) if self.delta is None else self.delta",
+             "delta = np.zeros(self.topo.n_cells)",
+             "interface vertices of δ no longer interpolated side by side (terms.ViscousStress)"),
+    Mutation("force-balance-no-rotation-multiplier", "fvcell/solvers.py",
              "lam_r = float(u1 @ u2 / (u2 @ u2))", "lam_r = 0.0",
-             "the rotational multiplier λrot of the bordered solve dropped (force_balance._solve_load)"),
+             "the rotational multiplier λrot of the bordered solve dropped (solvers, the force-balance solver)"),
     Mutation("kinetics-area-pi", "fvcell/kinetics.py",
              "return (rho_tot - actin_mass) / area", "return (rho_tot - actin_mass) / np.pi",
              "ρcyt divided by π instead of the current area |Ω| (kinetics.rho_cyt)"),
@@ -203,7 +207,15 @@ def check(mutations, copy: Path, tests, timeout: float, log=print) -> list:
     return rows
 
 
-def write_report(rows, baseline, label, tests, out_md: Path, out_json: Path, command: str):
+def table(rows) -> list:
+    lines = ["| id | file | mutation | status | caught by | s |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['id']} | `{r['file']}` | {r['description']} | {r['status']} | "
+                     f"{'`' + r['caught_by'] + '`' if r['caught_by'] else '-'} | {r['seconds']:.0f} |")
+    return lines
+
+
+def write_report(rows, baseline, label, tests, out_md: Path, out_json: Path, command: str, previous=None):
     ok = baseline["returncode"] == 0 and all(r["status"] == "caught" for r in rows)
     out_json.parent.mkdir(parents=True, exist_ok=True)
     out_json.write_text(json.dumps({"source": label, "tests": tests, "baseline": baseline, "mutations": rows,
@@ -217,12 +229,16 @@ def write_report(rows, baseline, label, tests, out_md: Path, out_json: Path, com
              f"Unmutated baseline: {'passes' if baseline['returncode'] == 0 else 'FAILS: ' + str(baseline['failed'])} "
              f"({baseline['seconds']:.0f} s).", "",
              f"Result: **{'every mutation caught' if ok else 'NOT every mutation caught'}** "
-             f"({sum(r['status'] == 'caught' for r in rows)} of {len(rows)}).", "",
-             "| id | file | mutation | status | caught by | s |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['id']} | `{r['file']}` | {r['description']} | {r['status']} | "
-                     f"{'`' + r['caught_by'] + '`' if r['caught_by'] else '-'} | {r['seconds']:.0f} |")
+             f"({sum(r['status'] == 'caught' for r in rows)} of {len(rows)}).", ""] + table(rows)
     lines += ["", "Test subset, in order:", ""] + [f"- `{t}`" for t in tests] + [""]
+    if previous:
+        prev = json.loads(Path(previous).read_text())
+        n_ok = sum(r["status"] == "caught" for r in prev["mutations"])
+        lines += [f"## Previous run: {prev['source']}", "",
+                  f"The same mutations at their places in that code; baseline "
+                  f"{'passes' if prev['baseline']['returncode'] == 0 else 'FAILS'} "
+                  f"({prev['baseline']['seconds']:.0f} s); {n_ok} of {len(prev['mutations'])} caught.", ""]
+        lines += table(prev["mutations"]) + [""]
     out_md.parent.mkdir(parents=True, exist_ok=True)
     out_md.write_text("\n".join(lines))
     return ok
@@ -237,6 +253,7 @@ def main(argv=None):
     ap.add_argument("--md", default=str(ROOT / "docs" / "mutations.md"))
     ap.add_argument("--json", default=str(ROOT / "results" / "mutations.json"))
     ap.add_argument("--no-baseline", action="store_true", help="skip the unmutated run")
+    ap.add_argument("--previous", help="JSON of an earlier run to append to the report (e.g. before a rewrite)")
     a = ap.parse_args(argv)
     muts = [m for m in MUTATIONS if not a.only or m.id in a.only]
     if a.only and len(muts) != len(a.only):
@@ -253,7 +270,7 @@ def main(argv=None):
             print(f"baseline: returncode {baseline['returncode']} ({baseline['seconds']:.0f} s) {baseline['tail']}", flush=True)
         rows = check(muts, copy, tests, a.timeout, log=lambda s: print(s, flush=True))
     command = "nice -n 10 python benchmarks/mutations.py" + (f" --source {a.source}" if a.source != "worktree" else "")
-    ok = write_report(rows, baseline, label, tests, Path(a.md), Path(a.json), command)
+    ok = write_report(rows, baseline, label, tests, Path(a.md), Path(a.json), command, a.previous)
     print(f"wrote {a.md} and {a.json}: {'all caught' if ok else 'NOT all caught'}")
     return 0 if ok else 1
 
