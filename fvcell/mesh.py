@@ -320,7 +320,7 @@ def validate_triangulation(points, triangles, source="mesh") -> DiskMesh:
     bg = _sp.coo_matrix((np.ones(len(bnd)), (bnd[:, 0], bnd[:, 1])), shape=(nv, nv))
     nloops = connected_components(bg, directed=False)[0] - int(np.sum(deg == 0))
     if ncomp != 1 or nloops != 1 or nv - ne + nf != 1:
-        raise ValueError(f"{source}: not disk-like: {ncomp} connected pieces, {nloops} boundary loops, "
+        raise ValueError(f"{source}: not disk-like: {ncomp} connected piece{'s' * (ncomp != 1)}, {nloops} boundary loops, "
                          f"Euler characteristic {nv - ne + nf} (a disk has 1, 1, 1)")
     bverts = np.unique(bnd)
     return DiskMesh(points=points, triangles=tri, boundary=bverts, ring=np.array([], np.int64), l=float("nan"),
