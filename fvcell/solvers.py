@@ -40,11 +40,32 @@ class SolveError(RuntimeError):
     """A linear solve failed or returned non-finite values."""
 
 
+_EMPTY: dict = {}
+
+
+def _empty(shape) -> sp.csr_matrix:
+    """A shared empty CSR matrix of `shape` (never written to: every operation on it makes a new one)."""
+    m = _EMPTY.get(shape)
+    if m is None:
+        m = _EMPTY[shape] = sp.csr_matrix(shape)
+    return m
+
+
 class _Matrix(_ScipyMeshMatrix):
-    """FiPy's scipy mesh matrix; zeroEntries drops the matrix, adding to an empty one aliases."""
+    """FiPy's scipy mesh matrix; zeroEntries drops the matrix, adding to an empty one aliases, and
+    a new one starts from a shared empty matrix (FiPy makes a dozen empty matrices a solve)."""
+
+    def __init__(self, mesh, numberOfVariables=1, numberOfEquations=1, nonZerosPerRow=0, exactNonZeros=False,
+                 matrix=None, storeZeros=True):
+        if matrix is None:
+            n = mesh.numberOfCells
+            matrix = _empty((numberOfEquations * n, numberOfVariables * n))
+        super().__init__(mesh, numberOfVariables=numberOfVariables, numberOfEquations=numberOfEquations,
+                         nonZerosPerRow=nonZerosPerRow, exactNonZeros=exactNonZeros, matrix=matrix,
+                         storeZeros=storeZeros)
 
     def zeroEntries(self):
-        self.matrix = sp.csr_matrix(self.matrix.shape)
+        self.matrix = _empty(self.matrix.shape)
 
     def _iadd(self, other, sign=1):
         if hasattr(other, "matrix") and self.matrix.nnz == 0 and other.matrix.shape == self.matrix.shape:
@@ -136,9 +157,20 @@ class ShermanMorrison(_FvSolver):
         return y - z * ((w @ y) / (1.0 + w @ z))
 
 
+def _row_abs_sum_max(L, pins):
+    """‖L − Σ_pins e eᵀ‖∞ (max row sum of |entries|), L in CSR with no empty rows."""
+    rows = np.add.reduceat(np.abs(L.data), L.indptr[:-1])
+    if len(pins):
+        d = np.asarray(L[pins, pins]).ravel()
+        rows[pins] += np.abs(d - 1.0) - np.abs(d)
+    return rows.max()
+
+
 def _add_to_diagonal(A, rows, value):
     """A (CSR) + value at the diagonal entries (rows, rows): in a copy of the values when the
     pattern holds them, else by a sparse sum."""
+    if len(rows) == 0:
+        return A
     A.sort_indices()
     pos = np.array([A.indptr[r] + np.searchsorted(A.indices[A.indptr[r]:A.indptr[r + 1]], r) for r in rows])
     if np.all(pos < A.indptr[np.asarray(rows) + 1]) and np.array_equal(A.indices[np.minimum(pos, A.nnz - 1)], rows):
@@ -170,16 +202,19 @@ class ViscousLU(_FvSolver):
         self.stats = {"factorisations": 0, "reused": 0}
         self.multiplier, self.residual, self.refinements = np.zeros(3), np.nan, 0
 
-    def _factor_solve(self, A, rhs, kind):
-        """Solve A X = rhs (2Nc, k): refine with the kept factor of the same kind, else factorise."""
+    def _factor_solve(self, L, pins, rhs, kind):
+        """Solve L̂ X = rhs (2Nc, k), L̂ = L − Σ_pins e eᵀ (L̂ = −K̂, in FiPy's sign): refine with the
+        kept factor of the same kind, else factorise. L̂ is formed only to factorise; a refinement
+        step applies it as L X minus the pinned entries of X."""
         its = 0
         if self.lu is not None and self.lu[0] == kind:
             lu = self.lu[1]
             X = lu.solve(rhs)
-            anorm = np.abs(A).sum(1).max()  # ‖A‖∞
+            anorm = _row_abs_sum_max(L, pins)  # ‖L̂‖∞
             res_old = np.inf
             while its < MAX_REFINE:
-                r = rhs - A @ X  # normwise backward error per column
+                r = rhs - L @ X  # normwise backward error per column
+                r[pins] += X[pins]
                 res = np.max(np.abs(r).max(0) / (anorm * np.abs(X).max(0) + np.abs(rhs).max(0) + 1e-300))
                 if res <= RTOL:
                     self.stats["reused"] += 1
@@ -190,41 +225,42 @@ class ViscousLU(_FvSolver):
                     break
                 X += lu.solve(r)
                 res_old, its = res, its + 1
-        self.lu = (kind, spla.splu(A.tocsc(), **LU_OPTIONS))
+        self.lu = (kind, spla.splu(_add_to_diagonal(L, pins, -1.0).tocsc(), **LU_OPTIONS))
         self.stats["factorisations"] += 1
         return self.lu[1].solve(rhs), 0
 
     def _solve_(self, L, x, b):
+        # Worked in FiPy's sign, L = −K (−ξV) and b = −load; SuperLU's pivoting is by magnitude and
+        # IEEE rounding is symmetric, so this gives the numbers the K-sign form gives.
         from .terms import mesh_geometry
 
         geom = mesh_geometry(self.var.mesh)
         L = L.tocsr()
-        A = sp.csr_matrix((-L.data, L.indices, L.indptr), shape=L.shape)  # K (+ ξV), in K's sign
-        load = -np.asarray(b, float)
+        b = np.asarray(b, float)
         nc = len(geom.volumes)
         if not self.rigid:
-            X, its = self._factor_solve(A, load[:, None], ("plain",))
+            X, its = self._factor_solve(L, np.zeros(0, int), b[:, None], ("plain",))
             beta, lam = X[:, 0], np.zeros(3)
-            res = np.linalg.norm(load - A @ beta) / max(np.linalg.norm(load), 1e-300)
+            res = np.linalg.norm(b - L @ beta) / max(np.linalg.norm(b), 1e-300)
         else:
             cx = geom.centres[:, 0]
             if self.pins is None or abs(cx[self.pins[2] - nc] - cx[self.pins[0]]) < 0.5 * np.ptp(cx):
                 ia, ib = int(np.argmin(cx)), int(np.argmax(cx))  # keep them transverse
                 self.pins = np.array([ia, nc + ia, nc + ib])
-            Ap = _add_to_diagonal(A, self.pins, 1.0)
             vol2 = np.r_[geom.volumes, geom.volumes]
             R = rigid_modes(geom)
             B = vol2[:, None] * R
-            force = np.array([load[:nc].sum(), load[nc:].sum()])
+            force = -np.array([b[:nc].sum(), b[nc:].sum()])
             lam_t = force / geom.volumes.sum()  # 1ᵀK = 0: λx,y = F/|Ω|
-            X, its = self._factor_solve(Ap, np.column_stack([load - B[:, :2] @ lam_t, B[:, 2]]), ("pinned", *self.pins))
+            X, its = self._factor_solve(L, self.pins, np.column_stack([b + B[:, :2] @ lam_t, -B[:, 2]]),
+                                        ("pinned", *self.pins))
             u1, u2 = X[self.pins, 0], X[self.pins, 1]  # parallel 3-vectors; zero for a compatible load
             lam_r = float(u1 @ u2 / (u2 @ u2))
             z = X[:, 0] - lam_r * X[:, 1]
             G = R.T @ (vol2[:, None] * R)
             beta = z - R @ np.linalg.solve(G, R.T @ (vol2 * z))
             lam = np.r_[lam_t, lam_r]
-            res = np.linalg.norm(load - A @ beta - B @ lam) / max(np.linalg.norm(load), 1e-300)
+            res = np.linalg.norm(b - L @ beta + B @ lam) / max(np.linalg.norm(b), 1e-300)
         self.multiplier, self.residual, self.refinements = lam, float(res), its
         self._setConvergence(suite="scipy", code=0, iterations=its, residual=res)
         return beta

@@ -161,11 +161,11 @@ class FvTerm(_UnaryTerm):
         return None
 
     def _face_coeff(self, var, gamma):
-        """FiPy's diffusion geometric coefficient (1, Nf): sign and size of Γ|f|/d, for var only."""
+        """A diffusion geometric coefficient (1, Nf) for FiPy's sign test, for var only: Γ|f| times
+        the scale (FiPy's has Γ|f|/d; only the sign is read, and d would make FiPy's own geometry)."""
         if not (var is self.var or self.var is None):
             return None
-        mesh = var.mesh
-        return (self.coeff * np.asarray(gamma, float) * mesh.fv_geometry().lengths / mesh._cellDistances)[None, :]
+        return (self.coeff * np.asarray(gamma, float) * var.mesh.fv_geometry().lengths)[None, :]
 
     def __repr__(self):
         v = "" if self.var is None else f", var={self.var!r}"
