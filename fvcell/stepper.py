@@ -24,7 +24,7 @@ import numpy as np
 from . import transport
 from .fvmesh import FVMesh
 from .geometry import Geometry, Topology, geometry
-from .kinetics import myosin_diffusivity, reaction, rho_cyt
+from .kinetics import myosin_diffusivity
 from .motion import advance, check_mesh, vertex_velocity
 from .schemes import SCHEMES, first_step
 
@@ -135,12 +135,6 @@ class Stepper:
                 self._tick("interpolation", t0)
             self._flow_cache = f
         return self._flow_cache
-
-    def reaction_mass(self, lev: Level) -> np.ndarray:
-        """V_i R_i at a level: the actin reaction with ρcyt of that level (eq 2.4c)."""
-        V = lev.geom.volumes
-        rc = rho_cyt(V @ lev.rho_a, V.sum(), self.model.rho_tot)
-        return V * reaction(lev.rho_a, rc, self.model)
 
     def step(self) -> Level:
         lev, m, dt = self.level, self.model, self.dt

@@ -151,7 +151,7 @@ def swirl(level):
 @pytest.mark.parametrize("scheme", ["sbdf2", "sbdf2-stiff"])
 def test_myosin_mass_conserved_over_200_moving_steps_through_fipy(scheme):
     """Σ V ρm through the FiPy route (Term.solve, Jacobi-BiCGSTAB) on a mesh moving by a
-    non-uniform prescribed flow: |M_n/M_0 − 1| ≤ 1e-12 over 200 steps (measured ≈ 5e-15)."""
+    non-uniform prescribed flow: |M_n/M_0 − 1| ≤ 1e-12 over 200 steps (measured 1.6e-14)."""
     d = disk_mesh(500)
     topo = Topology.from_triangles(d.triangles)
     g = geometry(topo, d.points)
