@@ -71,7 +71,6 @@ from fipy.terms.term import Term
 from fipy.terms.unaryTerm import _UnaryTerm
 
 
-
 def mesh_geometry(mesh):
     """fvcell's Geometry of an FVMesh at its current vertices (`FVMesh.fv_geometry`)."""
     try:
