@@ -131,17 +131,7 @@ def solve(scheme, dt, g: Geometry, gamma_face, b, *, rtol=1e-15) -> np.ndarray:
     """One step's ρ^{n+1} from (c0 V^{n+1}/τ − K^{n+1}) ρ = b on geometry `g` (its topology's FVMesh):
     LagrangianTransientTerm (c0 only) == ConsistentDiffusionTerm(Γ) + the whole b as one explicit
     source, by Jacobi-BiCGSTAB."""
-    from .fvmesh import mesh_of
-    from fipy import CellVariable
-
-    mesh = mesh_of(g)
-    u = CellVariable(mesh=mesh, value=0.0)
-    mass, src = LagrangianTransientTerm(var=u), ExplicitReactionTerm(var=u)
-    mass.set_history((scheme.c[0], 0.0, 0.0), (None, None))
-    src.set_history((1.0,), (np.asarray(b, float),))
-    (mass == ConsistentDiffusionTerm(coeff=np.asarray(gamma_face, float), var=u) + src).solve(
-        var=u, dt=dt, solver=JacobiBiCGSTAB(rtol))
-    return np.array(u.value)
+    return _one_step(scheme, dt, g, gamma_face, b, None, None, rtol)
 
 
 def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=1e-15) -> np.ndarray:
@@ -149,24 +139,31 @@ def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=
     side (`rhs`) and history (Qⁿ, Qⁿ⁻¹) as the stepper keeps it: implicit "none": `solve`;
     "decay": (c0 V/τ + e V − K) ρ = b; "decay+nonlocal": (c0 V/τ + e V − K + u wᵀ) ρ = b + ρtot u,
     u = V g*/|Ω|, w = V (Sherman–Morrison, `solvers.ShermanMorrison`)."""
-    if scheme.implicit == "none":
-        return solve(scheme, dt, g, gamma_face, b, rtol=rtol)
-    from .fvmesh import mesh_of
+    if scheme.implicit not in ("none", "decay", "decay+nonlocal"):
+        raise ValueError(f"scheme {scheme.name!r}: unknown implicit split {scheme.implicit!r}")
+    return _one_step(scheme, dt, g, gamma_face, b, history, model, rtol)
+
+
+def _one_step(scheme, dt, g, gamma_face, b, history, model, rtol):
+    """The equation of one step with the scheme's split (model None: no reaction terms)."""
     from fipy import CellVariable
 
-    mesh = mesh_of(g)
-    u = CellVariable(mesh=mesh, value=0.0)
+    from .fvmesh import mesh_of
+
+    u = CellVariable(mesh=mesh_of(g), value=0.0)
     mass, src = LagrangianTransientTerm(var=u), ExplicitReactionTerm(var=u)
     mass.set_history((scheme.c[0], 0.0, 0.0), (None, None))
     src.set_history((1.0,), (np.asarray(b, float),))
-    right = ConsistentDiffusionTerm(coeff=np.asarray(gamma_face, float), var=u) + ImplicitReactionTerm(-model.e, var=u) + src
-    solver = JacobiBiCGSTAB(rtol, name="actin (implicit decay)")
-    if scheme.implicit == "decay+nonlocal":
+    right = ConsistentDiffusionTerm(coeff=np.asarray(gamma_face, float), var=u)
+    implicit = "none" if model is None else scheme.implicit
+    solver = JacobiBiCGSTAB(rtol, name="transport" if implicit == "none" else "actin (implicit decay)")
+    if implicit != "none":
+        right = right + ImplicitReactionTerm(-model.e, var=u)
+    right = right + src
+    if implicit == "decay+nonlocal":
         coupling = NonlocalCouplingTerm(model, var=u)
         coupling.set_state(sum(x * q for x, q in zip(scheme.x, history) if x and q is not None))
         right, solver = right + coupling, ShermanMorrison(coupling, rtol)
-    elif scheme.implicit != "decay":
-        raise ValueError(f"scheme {scheme.name!r}: unknown implicit split {scheme.implicit!r}")
     (mass == right).solve(var=u, dt=dt, solver=solver)
     return np.array(u.value)
 

@@ -40,6 +40,16 @@ TRI7_W = np.array([0.225] + [0.132394152788506] * 3 + [0.125939180544827] * 3)
 GAUSS3 = ((0.5 - np.sqrt(0.15), 5 / 18), (0.5, 8 / 18), (0.5 + np.sqrt(0.15), 5 / 18))
 
 
+
+def boundary_gauss_points(topo, g):
+    """(x, y, weight) of the 3-point Gauss rule on every boundary face, face by face."""
+    bf = topo.boundary_faces
+    xa = g.midpoints[bf] - 0.5 * g.lengths[bf, None] * g.tangents[bf]
+    xb = g.midpoints[bf] + 0.5 * g.lengths[bf, None] * g.tangents[bf]
+    for s, wk in GAUSS3:
+        x, y = ((1 - s) * xa + s * xb).T
+        yield x, y, wk
+
 def fitted_order(ncells, errors):
     """Slope of log(error) against log(h), h = Nc^(-1/2)."""
     h = np.asarray(ncells, float) ** -0.5
@@ -116,11 +126,8 @@ def source(topo, points, vel, g, t):
         q += wk * integrand
     q *= g.volumes
     bf = topo.boundary_faces
-    xa = g.midpoints[bf] - 0.5 * g.lengths[bf, None] * g.tangents[bf]
-    xb = g.midpoints[bf] + 0.5 * g.lengths[bf, None] * g.tangents[bf]
     n = g.normals[bf]
-    for s, wk in GAUSS3:
-        x, y = ((1 - s) * xa + s * xb).T
+    for x, y, wk in boundary_gauss_points(topo, g):
         flux = _bc(GAM(x, y, t), x.shape) * (_bc(U_X(x, y, t), x.shape) * n[:, 0] + _bc(U_Y(x, y, t), x.shape) * n[:, 1])
         np.add.at(q, topo.left[bf], wk * g.lengths[bf] * flux)
     return q
@@ -298,11 +305,8 @@ def boundary_traction(topo, g, load, model):
     """Per cell (Nc, 2): ∫ over its boundary faces of the traction the discrete BC leaves out."""
     out = np.zeros((topo.n_cells, 2))
     bf = topo.boundary_faces
-    xa = g.midpoints[bf] - 0.5 * g.lengths[bf, None] * g.tangents[bf]
-    xb = g.midpoints[bf] + 0.5 * g.lengths[bf, None] * g.tangents[bf]
     n = g.normals[bf]
-    for s, wk in GAUSS3:
-        x, y = ((1 - s) * xa + s * xb).T
+    for x, y, wk in boundary_gauss_points(topo, g):
         h11, h12, h22 = (_bc(h(x, y), x.shape) for h in HESS)
         s11, s12, s22 = 2 * h11, 2 * h12, 2 * h22
         if load == "total-stress":
