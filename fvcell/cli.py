@@ -36,6 +36,11 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--load", choices=LOADS, default=None, help="active-stress load of D1 (default total-stress)")
     r.add_argument("--scheme", choices=SCHEMES, default=None,
                    help=f"time scheme: {', '.join(SCHEMES)} (sbdf2 = the paper's 2-SBDF, eq 3.38)")
+    r.add_argument("--rtol", type=str, default=None,
+                   help="error-controlled steps to this relative tolerance (1e-10 to 0.1; default 0: the fixed step "
+                   "--dt). With --rtol, --dt caps the first step")
+    r.add_argument("--atol", type=str, default=None, help=f"absolute tolerance of --rtol runs (default {_DEF.atol:g})")
+    r.add_argument("--dt-max", type=str, default=None, help=f"largest step of --rtol runs (default {_DEF.dt_max:g})")
     r.add_argument("--every", type=str, default=None, help=f"field output every N steps (default {_DEF.output_every})")
     r.add_argument("--set", action="append", metavar="NAME=VALUE",
                    help="any parameter by name: " + ", ".join(sorted(Parameters.names())))
@@ -159,7 +164,8 @@ def _main(argv=None) -> int:
 
     over = _set(args.set)
     for name, val in (("t_end", args.t_end), ("dt", args.dt), ("cells", args.cells), ("load", args.load),
-                      ("scheme", args.scheme), ("output_every", args.every)):
+                      ("scheme", args.scheme), ("output_every", args.every), ("rtol", args.rtol),
+                      ("atol", args.atol), ("dt_max", args.dt_max)):
         if val is not None:
             over[name] = val
     link = None
@@ -187,7 +193,8 @@ def _main(argv=None) -> int:
     except RunError as err:
         print(f"fvcell: {err}", file=sys.stderr)
         return 1
-    s = res.series
-    print(f"done: {len(s['t']) - 1} steps to t = {s['t'][-1]:g} in {res.wall_time:.1f} s; area {s['area'][0]:.5f} -> "
+    s, st = res.series, res.stepping
+    rej = f" ({st['rejected']} rejected, {st['failed']} failed and retried)" if st.get("adaptive") else ""
+    print(f"done: {len(s['t']) - 1} steps{rej} to t = {s['t'][-1]:g} in {res.wall_time:.1f} s; area {s['area'][0]:.5f} -> "
           f"{s['area'][-1]:.5f}; outputs in {res.out}" + (f" ({link} points there)" if link else ""))
     return 0

@@ -87,7 +87,7 @@ class RunInfo:
     appends a segment; the model, initial state, mesh and scheme cannot change (see
     `simulation.check_resume`), so the top-level parameters hold for the whole run."""
 
-    def __init__(self, out: Path, setup, command=None, resumed_from=None, changed=None):
+    def __init__(self, out: Path, setup, command=None, resumed_from=None, changed=None, t_from=None):
         from .mesh import quality
 
         out.mkdir(parents=True, exist_ok=True)
@@ -105,9 +105,9 @@ class RunInfo:
             for sg in segs:
                 if sg.get("status") == "running":   # killed: it never finished
                     sg["status"] = "interrupted"
-            dt = setup.params.numerics.dt
+            t0 = float(resumed_from * setup.params.numerics.dt if t_from is None else t_from)
             segs.append({"command": command, "started": now, "from_step": int(resumed_from),
-                         "t_from": float(resumed_from * dt), "status": "running", "changed": changed or {}})
+                         "t_from": t0, "status": "running", "changed": changed or {}})
             self.info["parameters"] = setup.params.to_dict()
             self.info["status"] = "running"
             self._write()
@@ -133,6 +133,14 @@ class RunInfo:
     def on_level(self, level, flow, row):
         pass
 
+    def _stepping_total(self) -> dict:
+        """The whole run's stepping: the last segment's controller numbers (they are cumulative,
+        carried by the checkpoint) and the steps summed over the segments."""
+        segs = [sg.get("stepping") or {} for sg in self.info["segments"]]
+        total = dict(segs[-1])
+        total["steps"] = int(sum(sg.get("steps", 0) for sg in segs))
+        return total
+
     def finish(self, result, error):
         seg = self.info["segments"][-1]
         n = max(int(result.final.n) - int(seg["from_step"]), 1)
@@ -147,15 +155,17 @@ class RunInfo:
             "wall_seconds": float(sum(sg.get("wall_seconds") or 0.0 for sg in self.info["segments"])),
             "ms_per_step": {k: 1e3 * v / n for k, v in sorted(result.timings.items())},
         })
+        seg["stepping"] = result.stepping
+        self.info["stepping"] = self._stepping_total()
         self._write()
 
 
 class Fields:
-    """fields/frame_NNNNN.vtu every `every` steps (and the last), cells written as real triangles,
-    cell data rho_a, rho_m, beta (3-vector for ParaView), delta; point data velocity;
-    fields.pvd lists the frames with their times."""
+    """fields/frame_NNNNN.vtu (NNNNN the step) every `every` steps, or at the given `times`, and at
+    t = 0 and the end; cells written as real triangles, cell data rho_a, rho_m, beta (3-vector for
+    ParaView), delta; point data velocity; fields.pvd lists the frames with their times."""
 
-    def __init__(self, out: Path, setup, every: int, resume_from=None):
+    def __init__(self, out: Path, setup, every: int, resume_from=None, times=()):
         self.dir = out / "fields"
         self.dir.mkdir(parents=True, exist_ok=True)
         self.pvd = out / "fields.pvd"
@@ -171,12 +181,17 @@ class Fields:
                 if int(f.stem.split("_")[1]) >= resume_from:
                     f.unlink()
         self.tri, self.delta0 = setup.topo.triangles, setup.delta0
-        self.last_n = setup.params.numerics.steps
+        self.t_end, self.times = setup.params.numerics.t_end, list(times)
 
     def on_level(self, level, flow, row):
-        if level.n % self.every and level.n != self.last_n:
-            return
-        self.write(level, flow)
+        t = level.t
+        last = t >= self.t_end * (1 - 1e-12)
+        if self.times:
+            due = level.n == 0 or any(abs(t - s) <= 1e-12 * max(1.0, s) for s in self.times)
+        else:
+            due = level.n % self.every == 0
+        if due or last:
+            self.write(level, flow)
 
     def write(self, level, flow):
         from .mesh import to_meshio
@@ -201,20 +216,28 @@ class Fields:
 
 
 class Progress:
-    """One line on stderr every `seconds`: steps done, simulated time, elapsed, ETA."""
+    """One line on stderr every `seconds`: steps done (of `steps`; None for an adaptive run),
+    simulated time, elapsed, ETA (from the steps, or from the simulated time when adaptive)."""
 
-    def __init__(self, steps: int, seconds: float = 2.0, stream=None, start: int = 0):
+    def __init__(self, steps, seconds: float = 2.0, stream=None, start: int = 0, t_end=None, t_start=0.0):
         self.steps, self.seconds, self.stream, self.start = steps, seconds, stream or sys.stderr, start
+        self.t_end, self.t_start = t_end, t_start
         self.t0 = self.last = time.perf_counter()
 
     def on_level(self, level, flow, row):
         now = time.perf_counter()
-        if now - self.last < self.seconds and level.n != self.steps:
+        end = level.n == self.steps if self.steps is not None else level.t >= self.t_end * (1 - 1e-12)
+        if now - self.last < self.seconds and not end:
             return
         self.last = now
         el = now - self.t0
-        eta = el / max(level.n - self.start, 1) * (self.steps - level.n)
-        self.stream.write(f"step {level.n}/{self.steps}  t = {level.t:.4f}  area = {row['area']:.5f}  "
+        if self.steps is not None:
+            eta = el / max(level.n - self.start, 1) * (self.steps - level.n)
+            done = f"step {level.n}/{self.steps}"
+        else:
+            eta = el / max(level.t - self.t_start, 1e-300) * (self.t_end - level.t)
+            done = f"step {level.n} (adaptive)"
+        self.stream.write(f"{done}  t = {level.t:.4f}  area = {row['area']:.5f}  "
                           f"elapsed {el:.0f} s  ETA {eta:.0f} s\n")
         self.stream.flush()
 

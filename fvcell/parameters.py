@@ -27,6 +27,8 @@ from dataclasses import asdict, dataclass, field, fields, replace
 LOADS = ("total-stress", "paper-weak-form")
 PERIPHERIES = ("material", "current-radius")
 SCHEMES = ("sbdf2", "sbdf2-stiff", "sbdf2-decay")
+EXTRAPOLATIONS = ("auto", "lagged", "linear")
+RTOL_RANGE = (1e-10, 0.1)
 MIN_CELLS, MAX_CELLS = 200, 60_000
 
 
@@ -123,7 +125,21 @@ class Initial:
 @dataclass(frozen=True)
 class Numerics:
     """Time step τ (dt), end time T (t_end), target cell count, scheme, field-output and
-    checkpoint cadences in steps."""
+    checkpoint cadences in steps.
+
+    Step control: rtol = 0 takes the fixed step dt (the paper's); rtol > 0 lets `fvcell.adaptive`
+    choose each step from a local error estimate, relative tolerance rtol and absolute atol, steps
+    at most dt_max, the first step at most dt. output_dt > 0 writes fields at t = k·output_dt instead
+    of every output_every steps (with a fixed step it must be a whole number of steps).
+
+    extrapolation: how the explicit parts reach the new step. "lagged" (the paper's): the mesh moves
+    with the level-n velocity, x^{n+1} = xⁿ + τ vⁿ (eq 3.42), and the myosin diffusivity is frozen at
+    ρaⁿ (eq 3.38a); both are first order in τ. "linear": both extrapolated from levels n and n−1, the
+    motion by the variable-step Adams–Bashforth 2, x^{n+1} = xⁿ + τ ((1 + ω/2) vⁿ − (ω/2) vⁿ⁻¹), and
+    Γm = Γmⁿ (Γmⁿ/Γmⁿ⁻¹)^ω (linear in log Γm, so it stays positive), which makes the whole step
+    second order. "auto" (default): "lagged" with a fixed step, "linear" with rtol > 0 (a controller
+    needs one order for all parts); `explicit_order` says which one a run uses.
+    """
 
     dt: float = 1e-3
     t_end: float = 4.0
@@ -131,6 +147,11 @@ class Numerics:
     scheme: str = "sbdf2"
     output_every: int = 100
     checkpoint_every: int = 200
+    rtol: float = 0.0
+    atol: float = 1e-9
+    dt_max: float = 0.1
+    output_dt: float = 0.0
+    extrapolation: str = "auto"
 
     def __post_init__(self):
         _positive("dt", self.dt, "time step")
@@ -140,19 +161,48 @@ class Numerics:
         if not (MIN_CELLS <= self.cells <= MAX_CELLS):
             raise ValueError(
                 f"parameter 'cells' = {self.cells!r} is out of range: allowed {MIN_CELLS} <= cells <= {MAX_CELLS}")
-        if abs(self.t_end / self.dt - round(self.t_end / self.dt)) > 1e-9 * max(1.0, self.t_end / self.dt):
+        lo, hi = RTOL_RANGE
+        if not (self.rtol == 0 or lo <= self.rtol <= hi):
+            raise ValueError(f"parameter 'rtol' = {self.rtol!r} is out of range: allowed rtol = 0 (fixed step dt) "
+                             f"or {lo:g} <= rtol <= {hi:g}")
+        _positive("atol", self.atol, "absolute error tolerance", allow_zero=True)
+        _positive("dt_max", self.dt_max, "largest step of the step controller")
+        _positive("output_dt", self.output_dt, "field output interval, 0 = every output_every steps", allow_zero=True)
+        if self.rtol == 0 and not self._whole(self.t_end):
             raise ValueError(f"parameter 't_end' = {self.t_end!r} is not a whole number of steps of dt = {self.dt!r}: "
                              f"allowed t_end = k * dt")
+        if self.rtol == 0 and self.output_dt and not self._whole(self.output_dt):
+            raise ValueError(f"parameter 'output_dt' = {self.output_dt!r} is not a whole number of steps of "
+                             f"dt = {self.dt!r}: allowed output_dt = k * dt (or rtol > 0)")
         _choice("scheme", self.scheme, SCHEMES)
         if self.output_every < 1:
             raise ValueError(f"parameter 'output_every' = {self.output_every!r} is out of range: allowed >= 1")
         if self.checkpoint_every < 0:
             raise ValueError(f"parameter 'checkpoint_every' = {self.checkpoint_every!r} is out of range: "
                              "allowed >= 0 (0: only on failure)")
+        _choice("extrapolation", self.extrapolation, EXTRAPOLATIONS)
+
+    def _whole(self, t) -> bool:
+        return abs(t / self.dt - round(t / self.dt)) <= 1e-9 * max(1.0, t / self.dt)
+
+    @property
+    def adaptive(self) -> bool:
+        """True when the step controller chooses the steps (rtol > 0)."""
+        return self.rtol > 0
+
+    @property
+    def explicit_order(self) -> str:
+        """The extrapolation this run uses: `extrapolation`, with "auto" resolved."""
+        if self.extrapolation != "auto":
+            return self.extrapolation
+        return "linear" if self.adaptive else "lagged"
 
     @property
     def steps(self) -> int:
-        """Number of steps, round(T/τ); T must be a whole number of steps to within 1e-9."""
+        """Number of fixed steps, round(T/τ); T must be a whole number of steps to within 1e-9.
+        An adaptive run has no step count before it runs (ValueError)."""
+        if self.adaptive:
+            raise ValueError("an adaptive run (rtol > 0) has no step count before it runs")
         return round(self.t_end / self.dt)
 
 

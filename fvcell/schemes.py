@@ -29,6 +29,23 @@ depends on `implicit`:
 Myosin is the same in every scheme (c only, no reaction). Every scheme starts with its `start`
 scheme, backward Euler in the same split.
 
+Variable steps (`Scheme.at`): with the step ratio ω = τ_n/τ_{n−1}, 2-SBDF's coefficients become
+
+    c = ((1 + 2ω)/(1 + ω), −(1 + ω), ω²/(1 + ω)),   r = x = (1 + ω, −ω),
+
+the BDF2 of the quadratic through (t_{n−1}, t_n, t_{n+1}) and the linear extrapolation to t_{n+1};
+Σc = 0 for every ω (a constant history is stationary, myosin is conserved) and ω = 1 gives the
+constant-step numbers exactly. The formula is zero-stable for ω < 1 + √2; the step controller
+(`fvcell.adaptive`) keeps ω ≤ 2.
+
+>>> s = SCHEMES["sbdf2"].at(2.0)
+>>> [round(v, 12) for v in s.c], s.r, s.x
+([1.666666666667, -3.0, 1.333333333333], (3.0, -2.0), (3.0, -2.0))
+>>> abs(sum(s.c)) < 1e-15, SCHEMES["sbdf2"].at(1.0) is SCHEMES["sbdf2"]
+(True, True)
+>>> SCHEMES["sbdf2-stiff"].at(0.5).r      # nothing explicit stays nothing explicit
+(0.0, 0.0)
+
 >>> SCHEMES["sbdf2"].c, SCHEMES["sbdf2"].r
 ((1.5, -2.0, 0.5), (2.0, -1.0))
 >>> sum(SCHEMES["sbdf2"].c)   # consistency: a constant history is stationary
@@ -40,7 +57,7 @@ scheme, backward Euler in the same split.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -68,6 +85,17 @@ class Scheme:
     implicit: str = "none"
     x: tuple = (1.0, 0.0)
     start: str = "be"
+
+    def at(self, omega: float) -> "Scheme":
+        """The scheme for a step τ_n = ω τ_{n−1} (the module docstring); itself for ω = 1 or one level."""
+        if omega == 1.0 or self.levels == 1:
+            return self
+        if not (omega > 0 and np.isfinite(omega)):
+            raise ValueError(f"step ratio omega = {omega!r}: allowed omega > 0")
+        w = float(omega)
+        ext = (1.0 + w, -w)
+        c = ((1.0 + 2.0 * w) / (1.0 + w), -(1.0 + w), w * w / (1.0 + w))
+        return replace(self, c=c, r=ext if any(self.r) else self.r, x=ext)
 
     def history(self, volumes, rho_a, model) -> np.ndarray:
         """Q at one level (what the stepper keeps of the actin reaction for the next step):

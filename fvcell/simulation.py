@@ -111,7 +111,7 @@ def initial_stepper(setup: Setup) -> Stepper:
     rm = setup.scene.rho_m0(c[:, 0], c[:, 1], p.initial)
     flow = ForceBalanceFlow(setup.topo, p.model, setup.delta0)
     return Stepper.start(setup.topo, setup.disk.points, ra, rm, p.model, p.numerics.dt, flow,
-                         scheme=p.numerics.scheme)
+                         scheme=p.numerics.scheme, extrapolation=p.numerics.explicit_order)
 
 
 def row(level: Level, flow: Flow, model, triangles) -> dict:
@@ -128,7 +128,8 @@ def row(level: Level, flow: Flow, model, triangles) -> dict:
 @dataclass(frozen=True)
 class Result:
     """series: column -> array (one entry per step, t = 0 included); final: the last Level;
-    snapshots: {t: (points, rho_a, rho_m, |β| per cell)} kept for figures; timings: seconds per part."""
+    snapshots: {t: (points, rho_a, rho_m, |β| per cell)} kept for figures; timings: seconds per part;
+    stepping: steps taken and, for an adaptive run, the controller's counts and step sizes."""
 
     scene: str
     params: Parameters
@@ -139,11 +140,42 @@ class Result:
     timings: dict = field(default_factory=dict)
     wall_time: float = 0.0
     out: Path | None = None
+    stepping: dict = field(default_factory=dict)
 
 
 def snapshot_steps(steps: int, count: int = 5) -> set:
     """Steps at t = 0, T/4, T/2, 3T/4, T (for the field figures)."""
     return {round(k * steps / (count - 1)) for k in range(count)}
+
+
+def figure_times(t_end: float, count: int = 5) -> list:
+    """t = 0, T/4, T/2, 3T/4, T (the field figures)."""
+    return [k * t_end / (count - 1) for k in range(count)]
+
+
+def output_times(numerics) -> list:
+    """The field-output times k·output_dt ≤ T (none when output_dt = 0)."""
+    if not numerics.output_dt:
+        return []
+    return [k * numerics.output_dt for k in range(1, int(numerics.t_end / numerics.output_dt * (1 + 1e-12)) + 1)]
+
+
+def stop_times(numerics) -> list:
+    """The times an adaptive run lands on exactly: the figure times after 0 and the output times."""
+    return sorted(set(figure_times(numerics.t_end)[1:]) | set(output_times(numerics)))
+
+
+def _at(t, times) -> bool:
+    return any(abs(t - s) <= 1e-12 * max(1.0, s) for s in times)
+
+
+def _reset_solvers(stepper):
+    """Drop what the force-balance solver keeps across steps (its factor), so that the steps after a
+    checkpoint are the same whether the run goes on or is resumed from it."""
+    balance = getattr(stepper.flow, "balance", None)
+    reset = getattr(getattr(balance, "solver", None), "reset", None)
+    if reset is not None:
+        reset()
 
 
 def run(scene: str | None = None, params: Parameters | None = None, *, out=None, progress: bool = False,
@@ -208,60 +240,79 @@ def run(scene: str | None = None, params: Parameters | None = None, *, out=None,
 
 
 def _run_loop(setup, out, resume, progress, figures, command, changed, data) -> Result:
-    """The time loop of `run` (inputs validated, output folder locked)."""
-    from . import checkpoint, output
+    """The time loop of `run` (inputs validated, output folder locked): fixed steps, or with rtol > 0
+    the steps of `fvcell.adaptive` (landing on `stop_times`)."""
+    from . import adaptive, checkpoint, output
 
+    p = setup.params
+    num = p.numerics
+    kw = dict(scheme=num.scheme, extrapolation=num.explicit_order)
     if resume is not None:
-        flow = ForceBalanceFlow(setup.topo, setup.params.model, setup.delta0)
-        stepper = Stepper.restore(setup.topo, data, setup.params.model, setup.params.numerics.dt, flow,
-                                  scheme=setup.params.numerics.scheme)
+        flow = ForceBalanceFlow(setup.topo, p.model, setup.delta0)
+        stepper = Stepper.restore(setup.topo, data, p.model, num.dt, flow, **kw)
     else:
         stepper = initial_stepper(setup)
+    control = None
+    if num.adaptive:
+        control = (adaptive.Controller.from_state(checkpoint.controller_state(data)) if resume is not None
+                   else adaptive.Controller.start(num, p.model))
+        stops = stop_times(num)
     scene = setup.scene.name
-    p = setup.params
-    steps, n0 = p.numerics.steps, stepper.level.n
+    steps = None if num.adaptive else num.steps
+    n0, t0_run = stepper.level.n, stepper.level.t
+    resumed = resume is not None
     observers = [output.Memory()]
     if out is not None:
-        observers += [output.RunInfo(out, setup, command, resumed_from=n0 if resume is not None else None,
-                                     changed=changed),
-                      output.SeriesCSV(out, resume_from=n0 if resume is not None else None),
-                      output.Fields(out, setup, p.numerics.output_every, resume_from=n0 if resume is not None else None)]
-        if resume is not None:
+        observers += [output.RunInfo(out, setup, command, resumed_from=n0 if resumed else None, changed=changed,
+                                     t_from=t0_run),
+                      output.SeriesCSV(out, resume_from=n0 if resumed else None),
+                      output.Fields(out, setup, num.output_every, resume_from=n0 if resumed else None,
+                                    times=output_times(num))]
+        if resumed:
             observers[0].rows = observers[2].kept_rows()  # the series before the checkpoint
     if progress:
-        observers.append(output.Progress(steps, start=n0))
-    keep = snapshot_steps(steps)
+        observers.append(output.Progress(steps, start=n0, t_end=num.t_end, t_start=t0_run))
+    keep = snapshot_steps(steps) if steps is not None else None
+    snap_times = figure_times(num.t_end)
     snaps = {}
-    every = p.numerics.checkpoint_every
+    every = num.checkpoint_every
     t_start = time.perf_counter()
     error = None
     saved = n0
     try:
-        for n in range(n0, steps + 1):
+        while True:
             lev = stepper.level
+            n = lev.n
+            done = n == steps if steps is not None else lev.t >= num.t_end * (1 - 1e-12)
             flow = stepper.flow_now()
             t0 = time.perf_counter()
             r = row(lev, flow, p.model, setup.topo.triangles)
             for o in observers:
                 o.on_level(lev, flow, r)
-            if n in keep:
+            if (n in keep) if keep is not None else _at(lev.t, snap_times):
                 snaps[lev.t] = (lev.points.copy(), lev.rho_a.copy(), lev.rho_m.copy(),
                                 np.hypot(flow.beta[:, 0], flow.beta[:, 1]) if flow.beta is not None else None)
-            if out is not None and every and ((n % every == 0 and n > n0) or (n == steps and n != saved)):
-                checkpoint.save(out, stepper, setup)   # also at the end, so a resume continues from there
+            if out is not None and every and ((n % every == 0 and n > n0) or (done and n != saved)):
+                checkpoint.save(out, stepper, setup, control)   # also at the end, so a resume continues from there
+                _reset_solvers(stepper)
                 saved = n
             stepper.timings["output"] = stepper.timings.get("output", 0.0) + time.perf_counter() - t0
-            if n < steps:
+            if done:
+                break
+            if control is None:
                 stepper.step()
+            else:
+                adaptive.advance(stepper, control, stops)
     except (StepFailure, FloatingPointError, RuntimeError) as err:
         error = err if isinstance(err, StepFailure) else StepFailure(str(err), stepper.level)
         lev = stepper.level  # the last good level: checkpointed and shown in the figures
         snaps.setdefault(lev.t, (lev.points.copy(), lev.rho_a.copy(), lev.rho_m.copy(), None))
         if out is not None:
-            checkpoint.save(out, stepper, setup)
+            checkpoint.save(out, stepper, setup, control)
     wall = time.perf_counter() - t_start
     mem = observers[0]
-    res = Result(scene, p, mem.series(), stepper.level, setup.topo.triangles, snaps, dict(stepper.timings), wall, out)
+    res = Result(scene, p, mem.series(), stepper.level, setup.topo.triangles, snaps, dict(stepper.timings), wall, out,
+                 stepping(stepper, control, n0))
     for o in observers:
         o.finish(res, error)
     if out is not None and figures:
@@ -272,6 +323,18 @@ def _run_loop(setup, out, resume, progress, figures, command, changed, data) -> 
         raise RunError(f"run of {scene!r} failed: {error}" + (f"; outputs so far and a checkpoint of the last good "
                                                                 f"state are in {out}" if out else "")) from error
     return res
+
+
+def stepping(stepper, control, n0) -> dict:
+    """What run.json says of the steps: how many this segment took, and for an adaptive run the
+    controller's counts (accepted, rejected for accuracy, failed and retried) and step sizes."""
+    d = {"steps": int(stepper.level.n - n0), "adaptive": control is not None}
+    if control is not None:
+        d.update(control.stats())
+        taken = [dt for _, dt in control.history]
+        if taken:
+            d.update(dt_median=float(np.median(taken)), dt_mean=float(np.mean(taken)))
+    return d
 
 
 # What a resume may change: the end time and the output cadences. Everything else defines the run.
@@ -321,25 +384,27 @@ def check_resume(folder, data, meta, *, scene=None, mesh=None, params=None, over
         raise ValueError(f"--resume {folder}: a resume continues the same run, so it cannot change: "
                          f"{'; '.join(problems)}. Start a new run (--out NEW) for a different one")
     n = int(data["n"])
-    t_ckpt = n * old.numerics.dt
-    t_series = _series_end(Path(folder))
-    t_last = max(t_ckpt, t_series)
+    t_ckpt = float(data["t"]) if "t" in data else n * old.numerics.dt
+    t_series, n_series = _series_end(Path(folder))
+    t_last, n_last = max((t_ckpt, n), (t_series, n_series))
     if new.numerics.t_end < t_last - 1e-12:
         raise ValueError(f"--resume {folder}: --t-end {new.numerics.t_end:g} is before the end of the run so far "
-                         f"(t = {t_last:g}, step {round(t_last / old.numerics.dt)}): a resume never shortens the "
+                         f"(t = {t_last:g}, step {n_last}): a resume never shortens the "
                          f"run; give --t-end >= {t_last:g}")
     return changed
 
 
-def _series_end(folder: Path) -> float:
-    """The last time in folder/series.csv (0 if none)."""
+def _series_end(folder: Path) -> tuple:
+    """(last time, its step) in folder/series.csv (row k is step k; (0, 0) if none)."""
     path = folder / "series.csv"
     if not path.exists():
-        return 0.0
-    last = 0.0
-    for ln in path.read_text().splitlines()[1:]:
+        return 0.0, 0
+    last, step = 0.0, 0
+    for k, ln in enumerate(path.read_text().splitlines()[1:]):
         try:
-            last = max(last, float(ln.split(",", 1)[0]))
+            t = float(ln.split(",", 1)[0])
         except ValueError:
             continue
-    return last
+        if t >= last:
+            last, step = t, k
+    return last, step

@@ -1,0 +1,174 @@
+"""Error-controlled time steps: a PI step-size controller around `Stepper.attempt` (rtol > 0).
+
+Each step is tried with the controller's step τ; the trial's local error estimate (`Stepper.attempt`:
+the new level against the linear extrapolation of the last two, per part ρa, ρm, x) is weighed as
+
+    err = max over parts of ‖estimate‖ / (atol + rtol ‖value‖)
+
+and the step is accepted when err ≤ 1, else retried with a smaller τ. The next step is Gustafsson's
+PI choice (Hairer & Wanner, Solving ODEs II, §IV.8), for an estimate of order k = 2 in τ,
+
+    τ_new = τ · SAFETY · err^(−0.7/k) · err_prev^(0.4/k),   ratio kept in [0.2, 2],
+
+no growth right after a rejection, and τ_new = τ · max(0.2, SAFETY err^(−1/k)) after one. The ratio
+bound 2 keeps variable-step 2-SBDF zero-stable (it is for ratios below 1 + √2). A step that fails
+(a check of `Stepper.attempt`: tangled mesh, ρ < 0, solver failure) is retried at τ/4; MAX_REJECTS
+rejections in a row stop the run. Steps land exactly on `stops` (output times and T), shortening
+the step (to no less than half, so ratios stay near 1) before a stop.
+
+The first step (backward Euler, no history, so no estimate) is τ0 = min(dt, dt_max, √rtol / λ),
+λ = e + k3 + k4 the largest rate of the actin kinetics (eq 3.1b): its error (τ0 λ)²/2 relative is
+then rtol/2. The controller grows it by at most 2 a step.
+
+>>> c = Controller(rtol=1e-4, atol=0.0, dt_max=0.1, dt_next=1e-3)
+>>> c.error({"rho_a": (1e-4, 1.0), "x": (1e-5, 1.0)})
+1.0
+>>> c.accept(0.25, 1e-3); round(c.dt_next / 1e-3, 4)             # err = 1/4: grow
+1.4621
+>>> c.reject(4.0, 1e-3); round(c.dt_next / 1e-3, 4)              # err = 4: shrink
+0.45
+>>> [(round(dt, 9), stop) for dt, stop in (c.next_step(0.0, [1.0]), c.next_step(0.9996, [1.0]), c.next_step(0.9993, [1.0]))]
+[(0.00045, None), (0.0004, 1.0), (0.00035, None)]
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+ORDER = 2            # the estimate is O(τ²)
+SAFETY = 0.9
+RATIO = (0.2, 2.0)   # bounds of τ_new/τ
+PI = (0.7, 0.4)      # Gustafsson's exponents, divided by ORDER
+FAIL_FACTOR = 0.25   # τ after a failed (not just inaccurate) step
+MAX_REJECTS = 12     # rejections in a row before the run stops
+ERR_FLOOR = 1e-10    # an estimate of exactly 0 (a stationary state) grows the step by RATIO[1]
+
+
+class StepSizeError(RuntimeError):
+    """The controller cannot find an acceptable step."""
+
+
+def first_step(numerics, model) -> float:
+    """τ0 = min(dt, dt_max, √rtol / (e + k3 + k4)) (module docstring)."""
+    rate = model.e + model.k3 + model.k4
+    tau = math.sqrt(numerics.rtol) / rate if rate > 0 else numerics.dt
+    return min(numerics.dt, numerics.dt_max, tau)
+
+
+@dataclass
+class Controller:
+    """PI step-size controller state: tolerances, the next step to try, the last accepted error, and
+    the statistics run.json reports (accepted, rejected, failed, smallest and largest step taken)."""
+
+    rtol: float
+    atol: float
+    dt_max: float
+    dt_next: float
+    err_prev: float = 1.0
+    after_reject: bool = False
+    accepted: int = 0
+    rejected: int = 0
+    failed: int = 0
+    in_a_row: int = 0
+    dt_min_taken: float = math.inf
+    dt_max_taken: float = 0.0
+    history: list = field(default_factory=list, repr=False)  # (t, τ) of the accepted steps (not saved)
+
+    @classmethod
+    def start(cls, numerics, model) -> "Controller":
+        return cls(numerics.rtol, numerics.atol, numerics.dt_max, first_step(numerics, model))
+
+    def error(self, change: dict | None) -> float:
+        """The weighted error of a trial's estimate (0 for a step without one: the first)."""
+        if not change:
+            return 0.0
+        return max(est / (self.atol + self.rtol * val) for est, val in change.values())
+
+    def next_step(self, t: float, stops) -> tuple[float, float | None]:
+        """(τ, t_new): the step to try from t, with t_new the stop it lands on exactly (else None)."""
+        tau = min(self.dt_next, self.dt_max)
+        stop = next((s for s in stops if s > t * (1 + 1e-14) + 1e-14), None)
+        if stop is not None:
+            left = stop - t
+            if left <= tau * (1 + 1e-9):
+                return left, stop
+            if left < 2 * tau:
+                tau = left / 2
+        return tau, None
+
+    def accept(self, err: float, dt: float):
+        e = max(err, ERR_FLOOR)
+        if err == 0.0 and self.accepted == 0:   # the first step: no estimate, no growth yet
+            fac = 1.0
+        else:
+            fac = SAFETY * e ** (-PI[0] / ORDER) * max(self.err_prev, ERR_FLOOR) ** (PI[1] / ORDER)
+            fac = min(max(fac, RATIO[0]), RATIO[1])
+            if self.after_reject:
+                fac = min(fac, 1.0)
+        self.dt_next = min(fac * dt, self.dt_max)
+        self.err_prev = e if err > 0 else self.err_prev
+        self.after_reject = False
+        self.accepted += 1
+        self.in_a_row = 0
+        self.dt_min_taken = min(self.dt_min_taken, dt)
+        self.dt_max_taken = max(self.dt_max_taken, dt)
+
+    def reject(self, err: float, dt: float, *, failed: bool = False, where: str = ""):
+        if failed:
+            fac = FAIL_FACTOR
+            self.failed += 1
+        else:
+            fac = max(RATIO[0], SAFETY * err ** (-1.0 / ORDER))
+            self.rejected += 1
+        self.dt_next = fac * dt
+        self.after_reject = True
+        self.in_a_row += 1
+        if self.in_a_row > MAX_REJECTS:
+            raise StepSizeError(f"{self.in_a_row} steps rejected in a row{where} (last step {dt:.3g}, "
+                                f"error {err:.3g} of the tolerance): no step meets rtol = {self.rtol:g}")
+
+    def stats(self) -> dict:
+        d = {k: v for k, v in asdict(self).items() if k != "history"}
+        for k in ("dt_min_taken", "dt_max_taken"):
+            d[k] = None if not math.isfinite(d[k]) or d[k] == 0 else d[k]
+        return d
+
+    def state(self) -> dict:
+        """The controller's state as floats (for the checkpoint); `from_state` inverts it."""
+        return {k: float(v) for k, v in self.stats().items() if v is not None}
+
+    @classmethod
+    def from_state(cls, state: dict) -> "Controller":
+        ints = ("accepted", "rejected", "failed", "in_a_row")
+        kw = {k: (int(v) if k in ints else bool(v) if k == "after_reject" else float(v)) for k, v in state.items()}
+        return cls(**kw)
+
+
+def advance(stepper, controller: Controller, stops) -> object:
+    """Take one accepted step of `stepper` under `controller`, landing on `stops`; returns the level.
+    Raises StepFailure (from the stepper, the last good level kept) when the controller gives up."""
+    from .stepper import StepFailure
+
+    while True:
+        lev = stepper.level
+        dt, t_new = controller.next_step(lev.t, stops)
+        where = f" at step {lev.n + 1}, t = {lev.t + dt:.6g}"
+        try:
+            trial = stepper.attempt(dt, t_new)
+        except StepFailure as err:
+            try:
+                controller.reject(math.inf, dt, failed=True, where=where)
+            except StepSizeError as stop:
+                raise StepFailure(f"{stop}; the last failure: {err}", lev) from err
+            continue
+        err = controller.error(trial.change)
+        if err <= 1.0:
+            level = stepper.accept(trial)
+            controller.accept(err, trial.dt)
+            controller.history.append((level.t, trial.dt))
+            return level
+        stepper.reject()
+        try:
+            controller.reject(err, trial.dt, where=where)
+        except StepSizeError as stop:
+            raise StepFailure(str(stop), lev) from None

@@ -1,0 +1,251 @@
+"""Issue 13: variable steps and the step controller (`fvcell.schemes.Scheme.at`, `fvcell.adaptive`).
+
+- On a fixed disk, where the answer is known (the semi-discrete diffusion by the matrix
+  exponential, the uniform actin ODE by a tight DOP853), the variable-step 2-SBDF converges at
+  second order along a smoothly varying step sequence; the constant-step coefficients at ω = 1
+  would not (first order), so a wrong ω formula fails.
+- On the moving cell, `extrapolation = "linear"` makes the whole step second order in τ (area,
+  self-convergence), and "lagged" (the paper's eqs 3.38a, 3.42) is first order.
+- Myosin is conserved to 1e-12 with variable steps; a resumed adaptive run equals an uninterrupted
+  one to 1e-12; a failed step is retried smaller; the period-2 check works at variable steps.
+"""
+import json
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.integrate import solve_ivp
+from scipy.sparse.linalg import expm_multiply
+
+from fvcell import adaptive
+from fvcell.cli import main
+from fvcell.geometry import Topology
+from fvcell.kinetics import reaction, rho_cyt
+from fvcell.mesh import disk_mesh
+from fvcell.parameters import Model, Numerics
+from fvcell.simulation import run
+from fvcell.stepper import Flow, Stepper
+from fvcell.terms import diffusion_matrix
+
+
+def still(level):
+    """A prescribed zero flow: the disk does not move."""
+    return Flow(beta=np.zeros((len(level.rho_a), 2)), vertex=np.zeros_like(level.points))
+
+
+def step_times(T, N):
+    """N steps on [0, T] with smoothly varying sizes, t_k = T φ(k/N), φ(u) = u + 0.35 sin(2πu)/(2π):
+    step ratios from 0.48 to 2.08 over the run; halving τ keeps the same profile."""
+    u = np.linspace(0, 1, N + 1)
+    return T * (u + 0.35 * np.sin(2 * np.pi * u) / (2 * np.pi))
+
+
+def run_steps(st, times):
+    for t in times[1:]:
+        st.accept(st.attempt(t_new=float(t)))
+    return st.level
+
+
+@pytest.fixture(scope="module")
+def disk():
+    d = disk_mesh(400)
+    return d, Topology.from_triangles(d.triangles)
+
+
+def orders(errors):
+    e = np.asarray(errors)
+    return np.log2(e[:-1] / e[1:])
+
+
+def test_variable_step_formula_is_second_order_for_diffusion(disk):
+    """Myosin with a = 0 is pure diffusion, V dρ/dt = K ρ on the fixed disk: exact answer
+    expm(t V⁻¹K) ρ0. Variable steps, 12/24/48/96 of them to T = 0.2: observed order 2."""
+    d, topo = disk
+    model = Model(a=0.0)
+    c = d.points[d.triangles].mean(1)
+    rho0 = 1 + 0.5 * np.cos(2.0 * c[:, 0]) * c[:, 1]
+    T = 0.2
+    errs = []
+    for N in (12, 24, 48, 96):
+        st = Stepper.start(topo, d.points, np.ones(len(c)), rho0, model, T / N, still, scheme="sbdf2-stiff")
+        if N == 12:
+            g = st.level.geom
+            A = sp.diags(1 / g.volumes) @ diffusion_matrix(g, np.ones(topo.n_faces))
+            exact = expm_multiply(A * T, rho0)
+        lev = run_steps(st, step_times(T, N))
+        assert abs(lev.t - T) < 1e-15
+        errs.append(np.max(np.abs(lev.rho_m - exact)))
+    p = orders(errs)
+    print("\ndiffusion, variable steps: errors", ", ".join(f"{e:.2e}" for e in errs), "orders", np.round(p, 2))
+    assert np.all(p[1:] > 1.85) and errs[-1] < 1e-5
+
+
+@pytest.mark.parametrize("scheme", ["sbdf2", "sbdf2-stiff"])
+def test_variable_step_formula_is_second_order_for_the_actin_kinetics(disk, scheme):
+    """A uniform actin state on the fixed disk follows the kinetics ODE dρ/dt = f(ρ, ρcyt(ρ)) (eq 3.1b,
+    ρcyt = (ρtot − |Ω|ρ)/|Ω|); mild rates so the explicit sbdf2 is stable. Both the explicit
+    extrapolation r (sbdf2) and the frozen-coefficient extrapolation x (sbdf2-stiff) at ω ≠ 1."""
+    d, topo = disk
+    model = Model(k3=8.0, k4=1.0, e=6.0, rho_tot=10.0)
+    nc = topo.n_cells
+    st0 = Stepper.start(topo, d.points, np.full(nc, 0.5), np.ones(nc), model, 0.1, still, scheme=scheme)
+    area = st0.level.geom.volumes.sum()
+    T = 1.0
+
+    def f(t, y):
+        return reaction(y, rho_cyt(area * y, area, model.rho_tot), model)
+
+    exact = solve_ivp(f, (0, T), [0.5], method="DOP853", rtol=1e-13, atol=1e-14).y[0, -1]
+    errs = []
+    for N in (10, 20, 40, 80):
+        st = Stepper.start(topo, d.points, np.full(nc, 0.5), np.ones(nc), model, T / N, still, scheme=scheme)
+        lev = run_steps(st, step_times(T, N))
+        errs.append(abs(lev.rho_a.mean() - exact))
+        assert np.ptp(lev.rho_a) < 1e-12   # stays uniform
+    p = orders(errs)
+    print(f"\n{scheme} kinetics, variable steps: errors", ", ".join(f"{e:.2e}" for e in errs), "orders", np.round(p, 2))
+    assert np.all(p[1:] > 1.8)
+
+
+def test_linear_extrapolation_makes_the_moving_cell_second_order():
+    """Full model on the moving cell, 300 cells, sbdf2-stiff, fixed steps 8e-3 … 1e-3 to T = 0.4,
+    kinetics 10x slower (e = k3 = 50, k4 = 0.5) so these steps resolve the start's transient: the
+    area's self-convergence order tends to 2 with extrapolation "linear" (AB2 move, extrapolated
+    Γm; measured 1.66, 1.80) and to 1 with the paper's lagged motion and myosin coefficient
+    (1.25, 1.22; the second-order part still shows at these steps)."""
+    got, last = {}, {}
+    for ex in ("lagged", "linear"):
+        areas = [run("paper-uniform", cells=300, t_end=0.4, dt=dt, scheme="sbdf2-stiff", extrapolation=ex,
+                     e=50.0, k3=50.0, k4=0.5, figures=False).series["area"][-1] for dt in (8e-3, 4e-3, 2e-3, 1e-3)]
+        diffs = np.abs(np.diff(areas))
+        got[ex], last[ex] = orders(diffs), diffs[-1]
+        print(f"\n{ex}: area(0.4)", ", ".join(f"{a:.8f}" for a in areas), "orders", np.round(got[ex], 2))
+    assert got["linear"][-1] > 1.7 and got["linear"][-1] > got["linear"][0]
+    assert got["lagged"][-1] < 1.4
+    assert last["linear"] < last["lagged"] / 3
+
+
+@pytest.fixture(scope="module")
+def adaptive_run():
+    return run("paper-uniform", cells=300, t_end=0.5, rtol=1e-4, scheme="sbdf2-stiff", figures=False)
+
+
+def test_adaptive_run_conserves_myosin_and_varies_its_steps(adaptive_run):
+    r = adaptive_run
+    s, st = r.series, r.stepping
+    dts = np.diff(s["t"])
+    drift = np.max(np.abs(s["myosin_mass"] / s["myosin_mass"][0] - 1))
+    print(f"\n{st['steps']} steps ({st['rejected']} rejected), dt {dts.min():.2e} … {dts.max():.2e}, "
+          f"myosin drift {drift:.1e}")
+    assert drift <= 1e-12
+    assert st["adaptive"] and st["steps"] == len(s["t"]) - 1 == st["accepted"]
+    assert dts.max() / dts.min() > 100                 # the transient's steps, then large ones
+    assert np.all(dts[1:] / dts[:-1] <= adaptive.RATIO[1] * (1 + 1e-9))
+    assert abs(s["t"][-1] - 0.5) < 1e-14 and np.any(np.abs(s["t"] - 0.25) < 1e-14)   # lands on T/2 and T
+
+
+def test_adaptive_error_follows_the_tolerance(adaptive_run):
+    """At rtol 1e-3 and 1e-4 the area and actin-mass error at T = 0.5 against a fixed τ = 2.5e-4
+    linear run (second order: its own error ~1e-7) falls with the tolerance."""
+    ref = run("paper-uniform", cells=300, t_end=0.5, dt=2.5e-4, scheme="sbdf2-stiff", extrapolation="linear",
+              figures=False).series
+    coarse = run("paper-uniform", cells=300, t_end=0.5, rtol=1e-3, scheme="sbdf2-stiff", figures=False).series
+    err = {}
+    for name, s in (("1e-3", coarse), ("1e-4", adaptive_run.series)):
+        err[name] = [abs(s[k][-1] / ref[k][-1] - 1) for k in ("area", "actin_mass")]
+    print("\nerrors at T (area, actin mass):", err)
+    assert all(e4 < e3 / 3 for e3, e4 in zip(err["1e-3"], err["1e-4"]))
+    assert max(err["1e-4"]) < 1e-3
+
+
+def test_resumed_adaptive_run_equals_an_uninterrupted_one(tmp_path, monkeypatch):
+    """A run killed after its checkpoint at step 40 (no failure handling: a KeyboardInterrupt) and
+    resumed continues with the same steps as the run that was never stopped."""
+    args = ["run", "--cells", "300", "--t-end", "0.3", "--rtol", "1e-4", "--scheme", "sbdf2-stiff", "--quiet",
+            "--set", "checkpoint_every=20"]
+    assert main([*args, "--out", str(tmp_path / "whole")]) == 0
+    real = Stepper.attempt
+
+    def dies(self, *a, **k):
+        if self.level.n == 47:
+            raise KeyboardInterrupt
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(Stepper, "attempt", dies)
+    with pytest.raises(KeyboardInterrupt):
+        main([*args, "--out", str(tmp_path / "cut")])
+    monkeypatch.setattr(Stepper, "attempt", real)
+    assert main(["run", "--resume", str(tmp_path / "cut"), "--quiet"]) == 0
+    a = np.loadtxt(tmp_path / "whole" / "series.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(tmp_path / "cut" / "series.csv", delimiter=",", skiprows=1)
+    assert a.shape == b.shape and a.shape[0] > 60
+    diff = np.max(np.abs(a - b) / np.maximum(np.abs(a).max(0), 1.0))   # columns near 0 (torque): absolute
+    print(f"\n{a.shape[0] - 1} steps; resumed vs uninterrupted: max relative difference {diff:.1e}")
+    assert diff <= 1e-12
+    info = json.loads((tmp_path / "cut" / "run.json").read_text())
+    whole = json.loads((tmp_path / "whole" / "run.json").read_text())
+    assert info["stepping"]["accepted"] == whole["stepping"]["accepted"] == a.shape[0] - 1
+    assert info["stepping"]["rejected"] == whole["stepping"]["rejected"]
+    assert [sg["from_step"] for sg in info["segments"]] == [0, 40]
+
+
+def test_a_failed_step_is_retried_smaller(monkeypatch):
+    """A step that fails (here: a tangled-mesh error injected once at step 5) is retried at τ/4
+    and the run goes on; the count is in `stepping`."""
+    from fvcell.motion import MeshError
+    import fvcell.stepper as stepper_mod
+
+    real = stepper_mod.check_mesh
+    calls = {"n": 0}
+
+    def once(pts, tri, **kw):
+        calls["n"] += 1
+        if calls["n"] == 5:
+            raise MeshError("injected" + kw.get("where", ""))
+        return real(pts, tri, **kw)
+
+    monkeypatch.setattr(stepper_mod, "check_mesh", once)
+    r = run("paper-uniform", cells=300, t_end=0.05, rtol=1e-3, scheme="sbdf2-stiff", figures=False)
+    assert r.stepping["failed"] == 1 and abs(r.series["t"][-1] - 0.05) < 1e-15
+    dts = np.diff(r.series["t"])
+    assert dts[4] <= 0.5 * dts[3] * (1 + 1e-9)    # 1/4 of a proposal of at most 2x the step before
+
+
+def test_controller_gives_up_with_a_clear_message():
+    c = adaptive.Controller(rtol=1e-6, atol=0.0, dt_max=1.0, dt_next=1e-3)
+    with pytest.raises(adaptive.StepSizeError, match=r"13 steps rejected in a row at step 7.*rtol = 1e-06"):
+        for _ in range(20):
+            c.reject(100.0, c.dt_next, where=" at step 7, t = 0.1")
+
+
+def test_bad_tolerances_are_refused_naming_the_parameter():
+    with pytest.raises(ValueError, match=r"'rtol' = 0.5 is out of range: allowed rtol = 0 \(fixed step dt\) or 1e-10"):
+        Numerics(rtol=0.5)
+    with pytest.raises(ValueError, match="'dt_max'"):
+        Numerics(rtol=1e-3, dt_max=0.0)
+    assert Numerics(rtol=1e-3, t_end=0.3337).adaptive   # any T: no whole number of steps needed
+    with pytest.raises(ValueError, match="no step count"):
+        Numerics(rtol=1e-3).steps
+
+
+@pytest.mark.parametrize("mass, stops", [
+    (lambda n: 1 + 0.05 * (-1.0) ** n, True),
+    (lambda n: 1 + 0.005 * (-1.0) ** n, False),
+    (lambda n: 1.0 + 0.0 * n, False),
+])
+def test_period_two_check_at_variable_steps(mass, stops):
+    """The amplitude is the same at any steps: random ratios in [0.5, 2] and a smooth decay pass;
+    a sustained alternation of 5 % stops within period2_steps + 4 steps."""
+    rng = np.random.default_rng(3)
+    t = np.cumsum(1e-3 * 2.0 ** rng.uniform(-1, 1, 200))
+    st = Stepper(topo=None, level=None, model=None, dt=1e-3, flow=None)
+    stopped = None
+    for n in range(200):
+        try:
+            st._check_period2(float(mass(n) * np.exp(-t[n])), f" at step {n}", float(t[n]))
+        except FloatingPointError:
+            stopped = n
+            break
+    assert (stopped is not None) == stops
+    if stops:
+        assert stopped <= st.period2_steps + 4
