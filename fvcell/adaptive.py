@@ -1,10 +1,14 @@
 """Error-controlled time steps: a PI step-size controller around `Stepper.attempt` (rtol > 0).
 
 Each step is tried with the controller's step τ; the trial's local error estimate (`Stepper.attempt`:
-the new level against the linear extrapolation of the last two, per part ρa, ρm, x) is weighed as
+the new level against the linear extrapolation of the last two, per cell for ρa and ρm, per vertex
+for x) is weighed as in SUNDIALS, a weighted RMS with pointwise relative weights,
 
-    err = max over parts of ‖estimate‖ / (atol + rtol ‖value‖)
+    err = max over parts of ( Σ_i w_i (est_i / (atol + rtol |value_i|))² )^(1/2),
 
+w_i = V_i/|Ω| for the fields (so a relative error in the thin periphery, where ρa switches to its
+low state, counts as much as one in the bulk) and 1/N_v for the vertices, whose value is the RMS
+radius,
 and the step is accepted when err ≤ 1, else retried with a smaller τ. The next step is Gustafsson's
 PI choice (Hairer & Wanner, Solving ODEs II, §IV.8), for an estimate of order k = 2 in τ,
 
@@ -16,12 +20,23 @@ bound 2 keeps variable-step 2-SBDF zero-stable (it is for ratios below 1 + √2)
 rejections in a row stop the run. Steps land exactly on `stops` (output times and T), shortening
 the step (to no less than half, so ratios stay near 1) before a stop.
 
+One more bound, for a physical instability that no error estimate sees. Where a cell is on the
+unstable middle branch of the bistable actin kinetics (the feedback g'(ρa)ρcyt beats the decay e),
+its perturbations grow at g'ρcyt − e, the feedback taken explicitly and the decay implicitly; a
+step with τ g'ρcyt ≳ 1 gets that growth wrong and, as 2-SBDF damps a growing mode once τμ > 4,
+can hold the cell on the middle branch. No estimate of the numerical solution's smoothness sees
+it: at 1000 cells and rtol = 1e-3 the unbounded controller took τ = 0.1 through t ≈ 3.3 and the
+periphery's switch to its low state never came (area at T = 4 +1.2 % off). So every step is at
+most GROWTH_STEP / μ, μ the feedback rate of the growing cells (`kinetics.growth_rate`; zero when
+no cell grows, so the bound costs nothing away from the switch and the start).
+
 The first step (backward Euler, no history, so no estimate) is τ0 = min(dt, dt_max, √rtol / λ),
 λ = e + k3 + k4 the largest rate of the actin kinetics (eq 3.1b): its error (τ0 λ)²/2 relative is
 then rtol/2. The controller grows it by at most 2 a step.
 
 >>> c = Controller(rtol=1e-4, atol=0.0, dt_max=0.1, dt_next=1e-3)
->>> c.error({"rho_a": (1e-4, 1.0), "x": (1e-5, 1.0)})
+>>> one = np.ones(4) / 4
+>>> c.error({"rho_a": (np.full(4, 1e-4), np.ones(4), one), "x": (np.full(4, 1e-5), np.ones(4), one)})
 1.0
 >>> c.accept(0.25, 1e-3); round(c.dt_next / 1e-3, 4)             # err = 1/4: grow
 1.4621
@@ -35,6 +50,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
+
 ORDER = 2            # the estimate is O(τ²)
 SAFETY = 0.9
 RATIO = (0.2, 2.0)   # bounds of τ_new/τ
@@ -42,6 +59,7 @@ PI = (0.7, 0.4)      # Gustafsson's exponents, divided by ORDER
 FAIL_FACTOR = 0.25   # τ after a failed (not just inaccurate) step
 MAX_REJECTS = 12     # rejections in a row before the run stops
 ERR_FLOOR = 1e-10    # an estimate of exactly 0 (a stationary state) grows the step by RATIO[1]
+GROWTH_STEP = 1.0    # τ g'ρcyt at most this where the kinetics grow
 
 
 class StepSizeError(RuntimeError):
@@ -82,11 +100,13 @@ class Controller:
         """The weighted error of a trial's estimate (0 for a step without one: the first)."""
         if not change:
             return 0.0
-        return max(est / (self.atol + self.rtol * val) for est, val in change.values())
+        return max(float(np.sqrt(w @ (est / (self.atol + self.rtol * np.abs(val))) ** 2))
+                   for est, val, w in change.values())
 
-    def next_step(self, t: float, stops) -> tuple[float, float | None]:
-        """(τ, t_new): the step to try from t, with t_new the stop it lands on exactly (else None)."""
-        tau = min(self.dt_next, self.dt_max)
+    def next_step(self, t: float, stops, limit: float = math.inf) -> tuple[float, float | None]:
+        """(τ, t_new): the step to try from t (at most `limit`), with t_new the stop it lands on
+        exactly (else None)."""
+        tau = min(self.dt_next, self.dt_max, limit)
         stop = next((s for s in stops if s > t * (1 + 1e-14) + 1e-14), None)
         if stop is not None:
             left = stop - t
@@ -147,11 +167,15 @@ class Controller:
 def advance(stepper, controller: Controller, stops) -> object:
     """Take one accepted step of `stepper` under `controller`, landing on `stops`; returns the level.
     Raises StepFailure (from the stepper, the last good level kept) when the controller gives up."""
+    from .kinetics import growth_rate, rho_cyt
     from .stepper import StepFailure
 
+    lev, m = stepper.level, stepper.model
+    V = lev.geom.volumes
+    mu = growth_rate(lev.rho_a, rho_cyt(V @ lev.rho_a, V.sum(), m.rho_tot), m)
+    limit = GROWTH_STEP / mu if mu > 0 else math.inf
     while True:
-        lev = stepper.level
-        dt, t_new = controller.next_step(lev.t, stops)
+        dt, t_new = controller.next_step(lev.t, stops, limit)
         where = f" at step {lev.n + 1}, t = {lev.t + dt:.6g}"
         try:
             trial = stepper.attempt(dt, t_new)

@@ -79,8 +79,8 @@ class History:
 @dataclass(frozen=True)
 class Trial:
     """A computed but not yet accepted step: the candidate `level`, the `history` it leaves (level n),
-    its step `dt` and, when the step had a history, `change`: {part: (‖estimate‖, ‖value‖)} of the
-    local error estimate (`Stepper.attempt`) for the controller to weigh."""
+    its step `dt` and, when the step had a history, `change`: {part: (estimate, value, weight)} of
+    the local error estimate (`Stepper.attempt`), arrays per cell or vertex, for the controller."""
 
     level: Level
     history: History
@@ -184,8 +184,8 @@ class Stepper:
         Local error estimate (`Trial.change`, from the second step on): the new level against the
         linear extrapolation of levels n−1 and n to tⁿ⁺¹, per cell mass for ρa and ρm
         (Vρ)ⁿ⁺¹ − [(1 + ω)(Vρ)ⁿ − ω (Vρ)ⁿ⁻¹], and for the vertices the difference of the Euler
-        and the Adams–Bashforth 2 moves, τ (ω/2)(vⁿ − vⁿ⁻¹); norms V-weighted RMS (per vertex for
-        x). Each is τ (τ + τ_{n−1}) y''/2 + O(τ³): an error per unit step of the second-order step
+        and the Adams–Bashforth 2 moves, τ (ω/2)(vⁿ − vⁿ⁻¹) (`fvcell.adaptive.Controller.error`
+        weighs them). Each is τ (τ + τ_{n−1}) y''/2 + O(τ³): an error per unit step of the second-order step
         (and the error of the Euler move), so a controller that keeps it at rtol gets a global
         error proportional to rtol for `extrapolation` = "linear"."""
         lev, m = self.level, self.model
@@ -248,16 +248,17 @@ class Stepper:
 
     @staticmethod
     def _estimate(lev, h, omega, dt, g, pts, rho_a, rho_m, vel) -> dict:
-        """{part: (‖estimate‖, ‖value‖)} of `attempt`'s local error estimate."""
+        """{part: (estimate, value, weight)} of `attempt`'s local error estimate, per cell (ρa, ρm;
+        weights V/|Ω|) and per vertex (x: |Δx| against the RMS radius, equal weights)."""
         V1 = g.volumes
         w = V1 / V1.sum()
         out = {}
         for name, new, now, old in (("rho_a", rho_a, lev.rho_a, h.va), ("rho_m", rho_m, lev.rho_m, h.vm)):
             pred = (1 + omega) * lev.geom.volumes * now - omega * old
-            est = (V1 * new - pred) / V1
-            out[name] = (float(np.sqrt(w @ est**2)), float(np.sqrt(w @ new**2)))
+            out[name] = ((V1 * new - pred) / V1, new, w)
         dx = (dt * omega / 2) * (vel - h.vertex)
-        out["x"] = (float(np.sqrt(np.mean(np.sum(dx * dx, 1)))), float(np.sqrt(np.mean(np.sum(pts * pts, 1)))))
+        radius = np.sqrt(np.mean(np.sum(pts * pts, 1)))
+        out["x"] = (np.hypot(dx[:, 0], dx[:, 1]), np.full(len(pts), radius), np.full(len(pts), 1.0 / len(pts)))
         return out
 
     def accept(self, trial: Trial) -> Level:

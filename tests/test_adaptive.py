@@ -34,16 +34,21 @@ def still(level):
 
 
 def step_times(T, N):
-    """N steps on [0, T] with smoothly varying sizes, t_k = T φ(k/N), φ(u) = u + 0.35 sin(2πu)/(2π):
-    step ratios from 0.48 to 2.08 over the run; halving τ keeps the same profile."""
+    """N steps on [0, T] with smoothly growing sizes, t_k = T φ(k/N), φ(u) = (u + 2u²)/3: the last
+    step 5x the first, ratios above 1 throughout (so the errors of a wrong ω formula do not cancel
+    between growing and shrinking steps); halving τ keeps the profile."""
     u = np.linspace(0, 1, N + 1)
-    return T * (u + 0.35 * np.sin(2 * np.pi * u) / (2 * np.pi))
+    return T * (u + 2 * u**2) / 3
 
 
-def run_steps(st, times):
+def run_steps(st, times, record=None):
+    """Step through `times`; `record(level)` at each new level (values collected in a list)."""
+    got = []
     for t in times[1:]:
-        st.accept(st.attempt(t_new=float(t)))
-    return st.level
+        lev = st.accept(st.attempt(t_new=float(t)))
+        if record is not None:
+            got.append(record(lev))
+    return st.level, got
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +64,7 @@ def orders(errors):
 
 def test_variable_step_formula_is_second_order_for_diffusion(disk):
     """Myosin with a = 0 is pure diffusion, V dρ/dt = K ρ on the fixed disk: exact answer
-    expm(t V⁻¹K) ρ0. Variable steps, 12/24/48/96 of them to T = 0.2: observed order 2."""
+    expm(t V⁻¹K) ρ0. Variable steps, 12/24/48/96 of them to T = 0.2, error at T: observed order 2."""
     d, topo = disk
     model = Model(a=0.0)
     c = d.points[d.triangles].mean(1)
@@ -68,16 +73,14 @@ def test_variable_step_formula_is_second_order_for_diffusion(disk):
     errs = []
     for N in (12, 24, 48, 96):
         st = Stepper.start(topo, d.points, np.ones(len(c)), rho0, model, T / N, still, scheme="sbdf2-stiff")
-        if N == 12:
-            g = st.level.geom
-            A = sp.diags(1 / g.volumes) @ diffusion_matrix(g, np.ones(topo.n_faces))
-            exact = expm_multiply(A * T, rho0)
-        lev = run_steps(st, step_times(T, N))
+        g = st.level.geom
+        A = sp.diags(1 / g.volumes) @ diffusion_matrix(g, np.ones(topo.n_faces))
+        lev, _ = run_steps(st, step_times(T, N))
         assert abs(lev.t - T) < 1e-15
-        errs.append(np.max(np.abs(lev.rho_m - exact)))
+        errs.append(np.max(np.abs(lev.rho_m - expm_multiply(A * T, rho0))))
     p = orders(errs)
     print("\ndiffusion, variable steps: errors", ", ".join(f"{e:.2e}" for e in errs), "orders", np.round(p, 2))
-    assert np.all(p[1:] > 1.85) and errs[-1] < 1e-5
+    assert np.all(p[1:] > 1.9) and errs[-1] < 2e-5
 
 
 @pytest.mark.parametrize("scheme", ["sbdf2", "sbdf2-stiff"])
@@ -90,17 +93,17 @@ def test_variable_step_formula_is_second_order_for_the_actin_kinetics(disk, sche
     nc = topo.n_cells
     st0 = Stepper.start(topo, d.points, np.full(nc, 0.5), np.ones(nc), model, 0.1, still, scheme=scheme)
     area = st0.level.geom.volumes.sum()
-    T = 1.0
+    T = 0.5
 
     def f(t, y):
         return reaction(y, rho_cyt(area * y, area, model.rho_tot), model)
 
-    exact = solve_ivp(f, (0, T), [0.5], method="DOP853", rtol=1e-13, atol=1e-14).y[0, -1]
+    exact = solve_ivp(f, (0, T), [0.5], method="DOP853", rtol=1e-13, atol=1e-14, dense_output=True).sol
     errs = []
     for N in (10, 20, 40, 80):
         st = Stepper.start(topo, d.points, np.full(nc, 0.5), np.ones(nc), model, T / N, still, scheme=scheme)
-        lev = run_steps(st, step_times(T, N))
-        errs.append(abs(lev.rho_a.mean() - exact))
+        lev, _ = run_steps(st, step_times(T, N))
+        errs.append(abs(lev.rho_a.mean() - exact(T)[0]))
         assert np.ptp(lev.rho_a) < 1e-12   # stays uniform
     p = orders(errs)
     print(f"\n{scheme} kinetics, variable steps: errors", ", ".join(f"{e:.2e}" for e in errs), "orders", np.round(p, 2))

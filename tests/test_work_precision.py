@@ -21,9 +21,14 @@ def test_ladder_rules():
     assert ("paper-uniform", "fvcell", 20000, 2.5e-4) not in keys
     assert ("paper-uniform", "fem", 20000, wp.REF_DT) in keys
     assert ("paper-uniform", "fvcell-stiff", 20000, 2e-2) in keys
-    assert all(abs(k["t_end"] / k["dt"] - round(k["t_end"] / k["dt"])) < 1e-9 for k in c)
-    assert all(abs(wp.GRID / k["dt"] - round(wp.GRID / k["dt"])) < 1e-9 for k in c)  # error grid = steps
+    fixed = [k for k in c if k["method"] != "fvcell-adaptive"]
+    assert all(abs(k["t_end"] / k["dt"] - round(k["t_end"] / k["dt"])) < 1e-9 for k in fixed)
+    assert all(abs(wp.GRID / k["dt"] - round(wp.GRID / k["dt"])) < 1e-9 for k in fixed)  # error grid = steps
     assert {k["cells"] for k in c} == set(wp.CELLS)
+    # the adaptive ladder: every rtol on the coarse meshes, RTOL_FINE on the fine ones
+    ad = {(k["cells"], k["rtol"]) for k in c if k["method"] == "fvcell-adaptive" and k["scene"] == "paper-uniform"}
+    assert (500, 1e-6) in ad and (20000, 1e-4) in ad and (20000, 1e-6) not in ad
+    assert {rt for _, rt in ad} == set(wp.RTOLS)
     full = wp.cases(full=True)
     assert len(full) > len(c)
 

@@ -59,9 +59,12 @@ from .execution import (command_line, default_executor, executor_or_default, loa
                         numpy_preloaded, single_thread)
 from .oscillation import OSC_BOUND, period2
 
-METHODS = ("fvcell", "fvcell-stiff", "fem")
-SCHEME_OF = {"fvcell": "sbdf2", "fvcell-stiff": "sbdf2-stiff", "fem": "sbdf2"}
-LABEL = {"fvcell": "fvcell, sbdf2 (paper)", "fvcell-stiff": "fvcell, sbdf2-stiff", "fem": "P1-FEM reference, sbdf2"}
+METHODS = ("fvcell", "fvcell-stiff", "fvcell-adaptive", "fem")
+SCHEME_OF = {"fvcell": "sbdf2", "fvcell-stiff": "sbdf2-stiff", "fvcell-adaptive": "sbdf2-stiff", "fem": "sbdf2"}
+LABEL = {"fvcell": "fvcell, sbdf2 (paper)", "fvcell-stiff": "fvcell, sbdf2-stiff",
+         "fvcell-adaptive": "fvcell, sbdf2-stiff, --rtol", "fem": "P1-FEM reference, sbdf2"}
+RTOLS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)   # fvcell-adaptive's ladder (steps chosen by fvcell.adaptive)
+RTOL_FINE = (1e-3, 1e-4)                 # on meshes from FINE_FROM cells (unless --full)
 SCENES = {"paper-uniform": 1.0, "paper-polarized": 0.5}   # scene -> window end T (window [0, T])
 CELLS = (500, 1000, 2000, 5000, 10000, 20000)
 DTS = (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
@@ -74,7 +77,8 @@ GRID = 0.02               # error-evaluation times t = GRID k
 LATE = 0.1                # the "late" errors leave out the initial actin transient (t < LATE)
 LEVELS = (1e-2, 1e-3, 1e-4)
 QUANTITIES = ("area", "actin_mass")
-CSV_COLUMNS = ("scene", "method", "scheme", "target_cells", "cells", "dt", "t_end", "status", "osc", "repeats",
+CSV_COLUMNS = ("scene", "method", "scheme", "target_cells", "cells", "dt", "rtol", "steps", "rejected", "t_end",
+               "status", "osc", "repeats",
                "wall_time", "wall_times", "area_error", "actin_mass_error", "area_error_late",
                "actin_mass_error_late", "area_T", "actin_mass_T",
                "myosin_drift", "min_quality", "threads", "numpy_preloaded", "message")
@@ -83,14 +87,24 @@ CSV_COLUMNS = ("scene", "method", "scheme", "target_cells", "cells", "dt", "t_en
 # --- the runs -------------------------------------------------------------------------------
 
 def cases(scenes=None, cells=CELLS, dts=DTS, *, full=False, methods=METHODS, repeats=3, repeat_budget=60.0,
-          windows=None) -> list:
-    """The list of runs (dicts). `scenes` default: SCENES; windows: scene -> T."""
+          windows=None, rtols=RTOLS) -> list:
+    """The list of runs (dicts). `scenes` default: SCENES; windows: scene -> T. fvcell-adaptive runs
+    have dt = nan and an rtol from `rtols` (on meshes from FINE_FROM cells only RTOL_FINE unless
+    `full`)."""
     scenes = list(scenes or SCENES)
     windows = {**SCENES, **(windows or {})}
     out = []
     for sc in scenes:
         T = windows.get(sc, 1.0)
         for m in methods:
+            if m == "fvcell-adaptive":
+                for c in cells:
+                    for rt in sorted(rtols, reverse=True):
+                        if not full and c >= FINE_FROM and rt not in RTOL_FINE:
+                            continue
+                        out.append(dict(scene=sc, method=m, cells=int(c), dt=math.nan, rtol=float(rt), t_end=float(T),
+                                        repeats=repeats, repeat_budget=repeat_budget))
+                continue
             m_dts = set(dts)
             if m == "fvcell-stiff":
                 m_dts = {d for d in m_dts | set(STIFF_EXTRA_DTS) if d >= STIFF_SMALL_DT - 1e-15}
@@ -105,8 +119,15 @@ def cases(scenes=None, cells=CELLS, dts=DTS, *, full=False, methods=METHODS, rep
                     out.append(dict(scene=sc, method=m, cells=int(c), dt=float(dt), t_end=float(T), repeats=repeats,
                                     repeat_budget=repeat_budget))
     # the most expensive first, so that the pool is not left with one long run at the end
-    out.sort(key=lambda k: -k["cells"] * k["t_end"] / k["dt"] * (0.5 if k["method"] == "fem" else 1.0))
+    out.sort(key=lambda k: -k["cells"] * k["t_end"] * _steps_per_time(k) * (0.5 if k["method"] == "fem" else 1.0))
     return out
+
+
+def _steps_per_time(case):
+    """Steps per unit time of a case, for ordering (an adaptive run's guess: 1e3 / (1e3 rtol)^0.5)."""
+    if case["method"] == "fvcell-adaptive":
+        return 1e3 / math.sqrt(1e3 * case["rtol"])
+    return 1.0 / case["dt"]
 
 
 def _grid(t_end):
@@ -121,8 +142,9 @@ def run_case(case: dict) -> dict:
     import numpy as np
 
     method, dt, T = case["method"], case["dt"], case["t_end"]
+    rtol = case.get("rtol", math.nan)
     row = dict(scene=case["scene"], method=method, scheme=SCHEME_OF[method], target_cells=case["cells"], dt=dt,
-               t_end=T, status="ok", message="", threads=os.environ.get("OMP_NUM_THREADS", ""),
+               rtol=rtol, t_end=T, status="ok", message="", threads=os.environ.get("OMP_NUM_THREADS", ""),
                numpy_preloaded=preloaded)
     walls, series, cells = [], None, None
     t_spent = time.perf_counter()
@@ -138,9 +160,11 @@ def run_case(case: dict) -> dict:
             else:
                 import fvcell
 
-                r = fvcell.run(case["scene"], cells=case["cells"], dt=dt, t_end=T, scheme=SCHEME_OF[method],
-                               figures=False)
+                step = dict(rtol=rtol, output_dt=GRID) if method == "fvcell-adaptive" else dict(dt=dt)
+                r = fvcell.run(case["scene"], cells=case["cells"], t_end=T, scheme=SCHEME_OF[method], figures=False,
+                               **step)   # an adaptive run lands on the error grid (output_dt)
                 s, w, cells = r.series, r.wall_time, len(r.triangles)
+                row.update(steps=r.stepping["steps"], rejected=r.stepping.get("rejected", 0))
         except (RuntimeError, FloatingPointError) as err:  # fvcell.RunError, reference RuntimeError
             row.update(status="failed", message=str(err).replace("\n", " "), wall_time=time.perf_counter() - t_spent)
             row.update(repeats=rep + 1, wall_times="", cells=cells or "", curves=None)
@@ -150,8 +174,8 @@ def run_case(case: dict) -> dict:
         if time.perf_counter() - t_spent + w > case["repeat_budget"]:
             break
     t = np.asarray(series["t"])
-    idx = np.rint(np.asarray(_grid(T)) / dt).astype(int)
-    if not np.allclose(t[idx], _grid(T), atol=1e-9):
+    idx = np.searchsorted(t, np.asarray(_grid(T)) - 1e-9)
+    if not np.allclose(t[np.minimum(idx, len(t) - 1)], _grid(T), atol=1e-9):
         raise RuntimeError("series not recorded on the error grid")
     curves = {q: [float(v) for v in np.asarray(series[q])[idx]] for q in QUANTITIES}
     mm = np.asarray(series["myosin_mass"])
@@ -282,7 +306,8 @@ def add_errors(rows):
             late = e[np.asarray(_grid(r["t_end"]))[1:] >= LATE - 1e-12]
             r[f"{q}_error_late"] = float(np.max(late)) if late.size else math.nan  # window shorter than LATE
         r["actin_mass_late_error"] = r["actin_mass_error_late"]  # the name `findings`/`cheapest` use
-    rows.sort(key=lambda r: (r["scene"], r["method"], r["target_cells"], -r["dt"]))
+    rows.sort(key=lambda r: (r["scene"], r["method"], r["target_cells"],
+                             -r["dt"] if math.isfinite(r["dt"]) else -r.get("rtol", 0.0)))
     return rows, refs
 
 
@@ -324,7 +349,7 @@ def figure(rows, refs, path):
 
     scenes = sorted({r["scene"] for r in rows})
     fig, axes = plt.subplots(len(scenes), 2, figsize=(9.5, 3.6 * len(scenes)), dpi=80, squeeze=False)
-    style = {"fvcell": ("C0", "o"), "fvcell-stiff": ("C2", "^"), "fem": ("C3", "s")}
+    style = {"fvcell": ("C0", "o"), "fvcell-stiff": ("C2", "^"), "fvcell-adaptive": ("C1", "D"), "fem": ("C3", "s")}
     for i, sc in enumerate(scenes):
         for j, q in enumerate(QUANTITIES):
             ax = axes[i][j]
@@ -385,7 +410,7 @@ def findings(rows, refs) -> list:
                     parts.append(f"at {lev:g}: no run reaches it")
                     continue
                 win = min(have, key=lambda m: have[m]["wall_time"])
-                desc = ", ".join(f"{m} {_f(b['wall_time'], '.3g')} s ({b['cells']} cells, dt {b['dt']:g})"
+                desc = ", ".join(f"{m} {_f(b['wall_time'], '.3g')} s ({b['cells']} cells, {_step(b)})"
                                  if b else f"{m} does not reach it" for m, b in best.items())
                 caveat = (f" (not resolved: below 2x the reference gap δ = {d:.1e})"
                           if math.isfinite(d) and lev < 2 * d else "")
@@ -393,6 +418,53 @@ def findings(rows, refs) -> list:
             name = q if q != "actin_mass_late" else f"actin_mass for t >= {LATE:g}"
             lines.append(f"- {sc}, {name} (reference gap δ = {_f(d)}): " + "; ".join(parts) + ".")
     return lines
+
+
+def _step(r) -> str:
+    """'dt 0.002' or 'rtol 1e-04, 312 steps'."""
+    if r.get("method") == "fvcell-adaptive":
+        return f"rtol {r['rtol']:g}, {r.get('steps', '?')} steps"
+    return f"dt {r['dt']:g}"
+
+
+def front_ratios(rows, q, levels=LEVELS) -> dict:
+    """{level: cheapest fvcell (any method) wall time / cheapest FEM wall time} per scene, at the
+    error levels both reach (< 1: fvcell's front lies left of FEM's there)."""
+    out = {}
+    for sc in sorted({r["scene"] for r in rows}):
+        rr = [r for r in rows if r["scene"] == sc]
+        for lev in levels:
+            fv = cheapest([r for r in rr if r["method"] != "fem"], q, lev)
+            fe = cheapest([r for r in rr if r["method"] == "fem"], q, lev)
+            if fv and fe:
+                out[(sc, lev)] = (fv["wall_time"] / fe["wall_time"], fv, fe)
+    return out
+
+
+def tolerance_slopes(rows, scene, q, rtols=(1e-3, 1e-4, 1e-5, 1e-6)) -> list:
+    """Tolerance proportionality, per mesh that has the fixed-step sweep: the time error of each
+    fvcell-adaptive run (max over the error grid of |q/q_τ→0 − 1|, q_τ→0 the Richardson limit
+    2 q(τ/2) − q(τ) of the two smallest fixed sbdf2 steps on that mesh, first order) and the slope
+    of log error against log rtol fitted over `rtols`. Returns [(cells, {rtol: error}, slope)]."""
+    import numpy as np
+
+    out = []
+    for c in sorted({r["target_cells"] for r in rows if r["scene"] == scene and r["method"] == "fvcell-adaptive"}):
+        fixed = sorted([r for r in rows if r["scene"] == scene and r["method"] == "fvcell" and r["status"] == "ok"
+                        and r["target_cells"] == c], key=lambda r: r["dt"])
+        if len(fixed) < 2:
+            continue
+        a, b = np.asarray(fixed[0]["curves"][q]), np.asarray(fixed[1]["curves"][q])
+        limit = a + (a - b) * fixed[0]["dt"] / (fixed[1]["dt"] - fixed[0]["dt"])
+        errs = {}
+        for r in rows:
+            if (r["scene"] == scene and r["method"] == "fvcell-adaptive" and r["target_cells"] == c
+                    and r["status"] == "ok" and r.get("curves")):
+                errs[r["rtol"]] = float(np.max(np.abs(np.asarray(r["curves"][q])[1:] / limit[1:] - 1)))
+        use = [t for t in rtols if t in errs and errs[t] > 0]
+        slope = float(np.polyfit(np.log10(use), np.log10([errs[t] for t in use]), 1)[0]) if len(use) >= 2 else math.nan
+        out.append((c, dict(sorted(errs.items(), reverse=True)), slope))
+    return out
 
 
 def time_error_estimate(rows, scene, method, q, dt=REF_DT):
@@ -435,6 +507,25 @@ def report(rows, out, command, refs=None, load="") -> Path:
           "`work-precision.png` (error against cost, lines = each method's Pareto front).", "",
           "## Finding", ""]
     L += findings(rows, refs)
+    L += ["", "## fvcell's cheapest against FEM's cheapest", "",
+          "Wall-time ratio (fvcell's cheapest run of any method / FEM's cheapest) at each error level both "
+          "reach; below 1, fvcell's front lies left of FEM's.", "",
+          "| scene | quantity | level | ratio | fvcell | FEM |", "|---|---|---|---|---|---|"]
+    for q in QUANTITIES + ("actin_mass_late",):
+        for (sc, lev), (ratio, fv, fe) in front_ratios(rows, q).items():
+            L.append(f"| {sc} | {q} | {lev:g} | {ratio:.2f} | {fv['method']} {_f(fv['wall_time'], '.3g')} s, "
+                     f"{fv['cells']} cells, {_step(fv)} | {_f(fe['wall_time'], '.3g')} s, {fe['cells']} cells, "
+                     f"dt {fe['dt']:g} |")
+    L += ["", "## Tolerance proportionality (fvcell-adaptive)", "",
+          "Time error of the adaptive runs against the zero-step limit on the same mesh (Richardson from the two "
+          "smallest fixed sbdf2 steps), and the fitted slope of log error against log rtol over rtol 1e-3 … 1e-6 "
+          "(1: error proportional to the tolerance).", "",
+          "| scene | quantity | cells | error at rtol 1e-2 / 1e-3 / 1e-4 / 1e-5 / 1e-6 | slope |", "|---|---|---|---|---|"]
+    for sc in sorted({r["scene"] for r in rows}):
+        for q in QUANTITIES:
+            for c, errs, slope in tolerance_slopes(rows, sc, q):
+                L.append(f"| {sc} | {q} | {c} | " + " / ".join(_f(errs.get(t), ".1e") for t in RTOLS)
+                         + f" | {_f(slope, '.2f')} |")
     L += ["", "## Reference", ""]
     for sc, ref in refs.items():
         if ref is None:
@@ -450,13 +541,13 @@ def report(rows, out, command, refs=None, load="") -> Path:
         L.append(f"- {sc}: time-step error at dt = {REF_DT:g} (against the smallest dt on the same mesh, max over "
                  "the meshes with a dt sweep): " + ", ".join(
                      f"{m} {q} {_f(time_error_estimate(rows, sc, m, q))}" for m in ("fvcell", "fem") for q in QUANTITIES))
-    L += ["", "## Every run", "", "| scene | method | cells | dt | status | wall [s] | repeats | area error | "
+    L += ["", "## Every run", "", "| scene | method | cells | step | status | wall [s] | repeats | area error | "
           f"actin-mass error | actin-mass error, t >= {LATE:g} | myosin drift |",
           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         st = r["status"] if r["status"] == "ok" else f"{r['status']}: {r['message'][:90]}"
         cells = r["cells"] or f"target {r['target_cells']}"   # a failed run may stop before it has a mesh size
-        L.append(f"| {r['scene']} | {r['method']} | {cells} | {r['dt']:g} | {st} | {_f(r['wall_time'], '.3g')} | "
+        L.append(f"| {r['scene']} | {r['method']} | {cells} | {_step(r)} | {st} | {_f(r['wall_time'], '.3g')} | "
                  f"{r['repeats']} | {_f(r['area_error'])} | {_f(r['actin_mass_error'])} | "
                  f"{_f(r.get('actin_mass_error_late'))} | {_f(r.get('myosin_drift'), '.1e')} |")
     (out / "work-precision.md").write_text("\n".join(L) + "\n")
@@ -491,6 +582,7 @@ def add_arguments(p):
     p.add_argument("--cells", type=int, nargs="+", default=list(CELLS))
     p.add_argument("--dt", type=float, nargs="+", default=list(DTS))
     p.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    p.add_argument("--rtol", type=float, nargs="+", default=list(RTOLS), help="fvcell-adaptive's tolerances")
     p.add_argument("--full", action="store_true", help=f"every dt on every mesh (default: meshes >= {FINE_FROM} cells "
                                                        f"only at dt >= {REF_DT:g})")
     p.add_argument("--repeats", type=int, default=3)
@@ -506,16 +598,16 @@ def add_arguments(p):
 def main(args, argv=None) -> int:
     cmd = command_line("work-precision", argv)
     kw = dict(cells=args.cells, dts=args.dt, full=args.full, methods=args.methods, repeats=args.repeats,
-              repeat_budget=args.repeat_budget)
+              repeat_budget=args.repeat_budget, rtols=args.rtol)
     windows = {sc: args.t_end for sc in args.scenes} if args.t_end else None
     if args.quick:
-        kw.update(cells=[300, 600, 1200], dts=[4e-3, 2e-3, 1e-3], repeats=2)
+        kw.update(cells=[300, 600, 1200], dts=[4e-3, 2e-3, 1e-3], repeats=2, rtols=[1e-3, 1e-4])
         windows = {sc: 0.1 for sc in args.scenes}
     load = load_string() + (f"; {args.load_note}" if args.load_note else "")
     t0 = time.perf_counter()
 
     def progress(i, n, r):
-        print(f"[{i}/{n}] {r['scene']} {r['method']} {r.get('cells') or r['target_cells']} cells dt {r['dt']:g}: "
+        print(f"[{i}/{n}] {r['scene']} {r['method']} {r.get('cells') or r['target_cells']} cells {_step(r)}: "
               f"{r['status']} {_f(r.get('wall_time'), '.3g')} s ({time.perf_counter() - t0:.0f} s elapsed)"
               + (f": {r['message'][:160]}" if r["status"] == "failed" else ""), flush=True)
 
