@@ -31,6 +31,13 @@ def myosin_diffusivity(rho_a, model):
     return 1.0 / (1.0 + model.a * np.asarray(rho_a, float))
 
 
+def newton_rate(rho_a, rho_cyt_value, model) -> np.ndarray:
+    """k = g'(ρa) ρcyt = 2 k3 ρa/(1 + ρa²)² ρcyt per cell (1/time): the derivative of the
+    polymerisation g(ρa) ρcyt in ρa at fixed ρcyt (eq 3.1b)."""
+    rho = np.asarray(rho_a, float)
+    return 2 * model.k3 * rho / (1 + rho**2) ** 2 * rho_cyt_value
+
+
 def growth_rate(rho_a, rho_cyt_value, model) -> float:
     """The feedback rate g'(ρa) ρcyt (1/time, g' = 2 k3 ρa/(1 + ρa²)²) at its largest over the cells
     where it beats the decay, ∂f/∂ρa = g'(ρa) ρcyt − e > 0 (0 if there are none): the rate of the
@@ -42,7 +49,6 @@ def growth_rate(rho_a, rho_cyt_value, model) -> float:
     >>> growth_rate([5.0], 2.0, Model()), round(growth_rate([0.577, 5.0], 2.0, Model()), 1)
     (0.0, 649.5)
     """
-    rho = np.asarray(rho_a, float)
-    feedback = 2 * model.k3 * rho / (1 + rho**2) ** 2 * rho_cyt_value
+    feedback = newton_rate(rho_a, rho_cyt_value, model)
     grows = feedback > model.e
     return float(feedback[grows].max()) if grows.any() else 0.0

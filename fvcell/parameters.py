@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 LOADS = ("total-stress", "paper-weak-form")
 PERIPHERIES = ("material", "current-radius")
-SCHEMES = ("sbdf2", "sbdf2-stiff", "sbdf2-decay")
+SCHEMES = ("sbdf2", "sbdf2-stiff", "sbdf2-decay", "sbdf2-newton")
 EXTRAPOLATIONS = ("auto", "lagged", "linear")
 RTOL_RANGE = (1e-10, 0.1)
 MIN_CELLS, MAX_CELLS = 200, 60_000

@@ -26,6 +26,19 @@ depends on `implicit`:
   explicit pieces left are the g'(ρ) ρcyt part (through g*, a growth rate, not a decay) and the
   mesh motion / myosin coefficient, as in the paper.
 
+- "newton" (`be-newton`, `sbdf2-newton`): as "decay+nonlocal", plus the feedback's growth
+  linearised about ρ* (one Newton step of g(ρ) ρcyt(ρ) at ρ*),
+
+      L ρ = −e ρ + g* ρcyt(ρ) + k* (ρ − ρ*),   k* = g'(ρ*) ρcyt*,  ρcyt* = ρcyt(ρ*),
+
+  so what stays explicit is O((ρ − ρ*)²) = O(τ⁴). Where a cell is on the unstable middle branch
+  (k* > e, the periphery's switch) sbdf2-stiff takes the whole feedback rate k* ≈ 650 explicitly
+  against the implicit decay 500; here the growth k* − e is implicit. Measured (1000 cells, T = 4,
+  the step controller at rtol 1e-3): area error 5.6e-5 against 6.7e-3 for sbdf2-stiff at the same
+  number of steps (issue 13 notes). The price: the diagonal c0/τ + e − k* must stay positive, so
+  with k* − e up to ~150 a fixed step must stay below ~1e-2 (the controller's growth bound keeps
+  τ k* ≤ 1).
+
 Myosin is the same in every scheme (c only, no reaction). Every scheme starts with its `start`
 scheme, backward Euler in the same split.
 
@@ -63,7 +76,7 @@ import numpy as np
 
 from .kinetics import reaction, rho_cyt
 
-IMPLICIT = ("none", "decay", "decay+nonlocal")
+IMPLICIT = ("none", "decay", "decay+nonlocal", "newton")
 
 
 def feedback(rho_a, model):
@@ -106,7 +119,7 @@ class Scheme:
             return V * reaction(rho_a, rc, model)
         if self.implicit == "decay":
             return V * feedback(rho_a, model) * rc
-        return np.array(rho_a, float)
+        return np.array(rho_a, float)  # "decay+nonlocal", "newton": ρa itself, for ρ*
 
 
 BE = Scheme("be", (1.0, -1.0, 0.0), (1.0, 0.0), 1)
@@ -115,7 +128,9 @@ BE_DECAY = Scheme("be-decay", (1.0, -1.0, 0.0), (1.0, 0.0), 1, "decay", (1.0, 0.
 SBDF2_DECAY = Scheme("sbdf2-decay", (1.5, -2.0, 0.5), (2.0, -1.0), 2, "decay", (2.0, -1.0), "be-decay")
 BE_STIFF = Scheme("be-stiff", (1.0, -1.0, 0.0), (0.0, 0.0), 1, "decay+nonlocal", (1.0, 0.0), "be-stiff")
 SBDF2_STIFF = Scheme("sbdf2-stiff", (1.5, -2.0, 0.5), (0.0, 0.0), 2, "decay+nonlocal", (2.0, -1.0), "be-stiff")
-SCHEMES = {s.name: s for s in (BE, SBDF2, BE_DECAY, SBDF2_DECAY, BE_STIFF, SBDF2_STIFF)}
+BE_NEWTON = Scheme("be-newton", (1.0, -1.0, 0.0), (0.0, 0.0), 1, "newton", (1.0, 0.0), "be-newton")
+SBDF2_NEWTON = Scheme("sbdf2-newton", (1.5, -2.0, 0.5), (0.0, 0.0), 2, "newton", (2.0, -1.0), "be-newton")
+SCHEMES = {s.name: s for s in (BE, SBDF2, BE_DECAY, SBDF2_DECAY, BE_STIFF, SBDF2_STIFF, BE_NEWTON, SBDF2_NEWTON)}
 
 
 def first_step(name: str) -> Scheme:

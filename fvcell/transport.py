@@ -14,7 +14,8 @@ and each step updates the terms' history in place and calls `eq.solve(var, dt=τ
 The scheme (`fvcell.schemes`) treats diffusion implicitly on the new mesh; the actin reaction is
 explicit (`ExplicitReactionTerm`: 2Rⁿ − Rⁿ⁻¹, the paper's), or its decay −eρ implicit
 (`ImplicitReactionTerm`), or also the G-actin coupling (`NonlocalCouplingTerm`, rank one, solved by
-Sherman–Morrison). K's columns sum to zero, so Σ_i V_i ρ_i changes only by the reaction, to round-off.
+Sherman–Morrison), and for sbdf2-newton the feedback's linearisation k*(ρ − ρ*) (an
+`ImplicitReactionTerm` with a rate per cell and an `ExplicitReactionTerm`). K's columns sum to zero, so Σ_i V_i ρ_i changes only by the reaction, to round-off.
 
 `solve` / `solve_actin` are one-shot forms of one step (tests); `solve_fipy` is the test oracle with
 FiPy's stock two-point DiffusionTerm and the cross-diffusion swept as a source.
@@ -38,6 +39,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .geometry import Geometry, Topology
+from .kinetics import newton_rate, rho_cyt
 from .solvers import JacobiBiCGSTAB, ShermanMorrison, SolveError  # noqa: F401  (SolveError: part of the API)
 from .terms import (ConsistentDiffusionTerm, ExplicitReactionTerm, ImplicitReactionTerm, LagrangianTransientTerm,
                     NonlocalCouplingTerm, diffusion_matrix)  # noqa: F401
@@ -88,9 +90,14 @@ class Transport:
         self.explicit = self.coupling = None
         if implicit != "none":
             right = right + ImplicitReactionTerm(-model.e, var=self.rho_a)
-        if implicit == "decay+nonlocal":
+        self.newton = None
+        if implicit in ("decay+nonlocal", "newton"):
             self.coupling = NonlocalCouplingTerm(model, var=self.rho_a)
             right = right + self.coupling
+            if implicit == "newton":   # k* (ρ − ρ*): k* V ρ implicit, −k* V ρ* explicit
+                self.newton = (ImplicitReactionTerm(np.zeros(mesh.numberOfCells), var=self.rho_a),
+                               ExplicitReactionTerm(var=self.rho_a))
+                right = right + self.newton[0] + self.newton[1]
             self.actin_solver = ShermanMorrison(self.coupling, rtol)
         else:
             self.explicit = ExplicitReactionTerm(var=self.rho_a)
@@ -119,7 +126,13 @@ class Transport:
                              f"this equation was written for {self.implicit!r}")
         self.mass_a.set_history(scheme.c, masses)
         if self.coupling is not None:
-            self.coupling.set_state(sum(x * q for x, q in zip(scheme.x, history) if x and q is not None))
+            star = sum(x * q for x, q in zip(scheme.x, history) if x and q is not None)
+            self.coupling.set_state(star)
+            if self.newton is not None:
+                V = self.mesh.geom.volumes   # the new mesh's
+                k = newton_rate(star, rho_cyt(V @ star, V.sum(), self.model.rho_tot), self.model)
+                self.newton[0].state["rate"] = k
+                self.newton[1].set_history((1.0,), (-k * V * star,))
         else:
             self.explicit.set_history(scheme.r, history)
         refresh_terms(self.actin)

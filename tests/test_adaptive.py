@@ -83,7 +83,7 @@ def test_variable_step_formula_is_second_order_for_diffusion(disk):
     assert np.all(p[1:] > 1.9) and errs[-1] < 2e-5
 
 
-@pytest.mark.parametrize("scheme", ["sbdf2", "sbdf2-stiff"])
+@pytest.mark.parametrize("scheme", ["sbdf2", "sbdf2-stiff", "sbdf2-newton"])
 def test_variable_step_formula_is_second_order_for_the_actin_kinetics(disk, scheme):
     """A uniform actin state on the fixed disk follows the kinetics ODE dρ/dt = f(ρ, ρcyt(ρ)) (eq 3.1b,
     ρcyt = (ρtot − |Ω|ρ)/|Ω|); mild rates so the explicit sbdf2 is stable. Both the explicit

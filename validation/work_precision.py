@@ -60,9 +60,9 @@ from .execution import (command_line, default_executor, executor_or_default, loa
 from .oscillation import OSC_BOUND, period2
 
 METHODS = ("fvcell", "fvcell-stiff", "fvcell-adaptive", "fem")
-SCHEME_OF = {"fvcell": "sbdf2", "fvcell-stiff": "sbdf2-stiff", "fvcell-adaptive": "sbdf2-stiff", "fem": "sbdf2"}
+SCHEME_OF = {"fvcell": "sbdf2", "fvcell-stiff": "sbdf2-stiff", "fvcell-adaptive": "sbdf2-newton", "fem": "sbdf2"}
 LABEL = {"fvcell": "fvcell, sbdf2 (paper)", "fvcell-stiff": "fvcell, sbdf2-stiff",
-         "fvcell-adaptive": "fvcell, sbdf2-stiff, --rtol", "fem": "P1-FEM reference, sbdf2"}
+         "fvcell-adaptive": "fvcell, sbdf2-newton, --rtol", "fem": "P1-FEM reference, sbdf2"}
 RTOLS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)   # fvcell-adaptive's ladder (steps chosen by fvcell.adaptive)
 RTOL_FINE = (1e-3, 1e-4)                 # on meshes from FINE_FROM cells (unless --full)
 SCENES = {"paper-uniform": 1.0, "paper-polarized": 0.5}   # scene -> window end T (window [0, T])
