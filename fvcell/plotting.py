@@ -52,8 +52,10 @@ def mesh_figure(result, path=None):
 
 
 def curves_figure(result, path=None):
+    """Area, F-actin mass, myosin drift, centroid x against t; an adaptive run adds its step sizes."""
     s = result.series
-    fig, axes = plt.subplots(1, 4, figsize=(15, 3.4))
+    adaptive = result.params.numerics.adaptive and len(s["t"]) > 1
+    fig, axes = plt.subplots(1, 5 if adaptive else 4, figsize=(18.5 if adaptive else 15, 3.4))
     m = s["myosin_mass"]
     panels = [("area", s["area"], "area |Ω|"), ("actin_mass", s["actin_mass"], "F-actin ∫ρa"),
               ("myosin_mass", m / m[0] - 1, "myosin ∫ρm / ∫ρm(0) − 1"), ("centroid_x", s["centroid_x"], "centroid x")]
@@ -65,6 +67,13 @@ def curves_figure(result, path=None):
     axes[1].plot(s["t"], s["total_actin"], "--", lw=1, label="total actin (≡ ρtot, D6)")
     axes[1].legend(fontsize=7)
     axes[2].set_title(f"myosin drift ∫ρm/∫ρm(0) − 1 (max {np.max(np.abs(m / m[0] - 1)):.1e})", fontsize=10)
+    if adaptive:
+        st = result.stepping
+        axes[4].semilogy(s["t"][1:], np.diff(s["t"]), ".", ms=2)
+        axes[4].set_title(f"step τ (rtol {result.params.numerics.rtol:g}; {st.get('steps', '?')} steps, "
+                          f"{st.get('rejected', 0)} rejected)", fontsize=10)
+        axes[4].set_xlabel("t")
+        axes[4].grid(alpha=0.3, which="both")
     fig.suptitle(f"{result.scene}: ρtot = {result.params.model.rho_tot:g}, load {result.params.model.load}",
                  fontsize=11)
     return _finish(fig, path)
