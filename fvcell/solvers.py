@@ -6,7 +6,8 @@
   it does not reach the tolerance. Column sums of K vanish, so the mass error is bounded by the
   residual sum (≈1e-16 relative).
 - `ShermanMorrison`: the same plus the rank-one G-actin coupling of `terms.NonlocalCouplingTerm`.
-- `ViscousLU`: the coupled force balance `eq_x & eq_y` (eqs 2.4a, 3.26–3.28), rigid modes (D2).
+- `ViscousLU`: the coupled force balance `eq_x & eq_y` (eqs 2.4a, 3.26–3.28), rigid modes (D2):
+  a kept SuperLU factor preconditioning GMRES across steps, to relative residual RTOL = 1e-10.
 
 They share one matrix class, FiPy's scipy matrix with two shortcuts that FiPy's own add in
 `_BinaryTerm`/`_CoupledBinaryTerm` assembly allows: zeroing a cached matrix drops it instead of
@@ -30,9 +31,17 @@ from fipy.solvers.scipy.scipySolver import ScipySolver
 
 from .stress import rigid_modes
 
-RTOL = 1e-15  # viscous: backward error max|r| / (‖A‖∞ max|x| + max|b|) accepted from a reused factor
-MAX_REFINE = 8  # refinement steps with a kept factor before refactorising
-STALE_AFTER = 5  # a kept factor that needed more steps than this is dropped after the solve
+# Viscous solve tolerance: relative residual ‖r_j‖₂ <= RTOL ‖b_j‖₂ of each right-hand side of the
+# pinned system. Why 1e-10: the reported `residual` is then ~1e-10, 100x below
+# simulation.RESIDUAL_LIMIT = 1e-8; the forward error it allows, <= κ(K̂)·1e-10 with κ ~ 1e3–1e5 over
+# 1k–50k cells (and far less in practice: the residual's rough modes are the well-conditioned ones),
+# stays well under the discretisation error of β (~1e-4 at 5k cells); the round-off floor of
+# ‖r‖/‖b‖ is ~1e-12 at 5k and ~1e-11 at 50k (‖K̂‖ max|x| / max|b| ~ 7e4 and growing as 1/h²), so
+# 1e-10 is reachable at every size. The series it changes: README / benchmarks/series_regression.py.
+RTOL = 1e-10
+MAX_KRYLOV = 12  # GMRES iterations (preconditioned by the kept factor) before refactorising
+REFACTOR_AFTER = 4
+EXTRAPOLATE = True  # a kept factor whose solve needed more iterations than this is dropped after the solve
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
 
@@ -180,10 +189,60 @@ def _add_to_diagonal(A, rows, value):
     return A + sp.csr_matrix((np.full(len(rows), value), (rows, rows)), shape=A.shape)
 
 
+def _block_gmres(apply, prec, B, X0, thr, maxit):
+    """Right-preconditioned GMRES for the k columns of A X = B at once (one `prec` and one `apply`
+    on an (n, k) block per iteration; k independent Krylov spaces, modified Gram–Schmidt), from X0,
+    until ‖B_j − A X_j‖₂ <= thr_j for every column (the true residual, checked at the end).
+    Returns (X, iterations, converged); iterations 0 when X0 already meets thr. Deterministic:
+    the result depends only on the arguments."""
+    X = X0.copy()
+    R = B - apply(X)
+    rn = np.linalg.norm(R, axis=0)
+    its, k = 0, B.shape[1]
+    while not np.all(rn <= thr):
+        if its >= maxit:
+            return X, its, False
+        m = maxit - its
+        V, Z = [R / np.where(rn > 0, rn, 1.0)], []
+        H = np.zeros((k, m + 1, m))
+        Y = [None] * k
+        done = rn <= thr
+        for j in range(m):
+            Z.append(prec(V[j]))
+            W = apply(Z[j])
+            for i in range(j + 1):
+                h = np.sum(V[i] * W, 0)
+                H[:, i, j] = h
+                W = W - V[i] * h
+            hn = np.linalg.norm(W, axis=0)
+            H[:, j + 1, j] = hn
+            V.append(W / np.where(hn > 0, hn, 1.0))
+            its += 1
+            for c in range(k):
+                if done[c]:
+                    continue
+                e1 = np.zeros(j + 2)
+                e1[0] = rn[c]
+                y = np.linalg.lstsq(H[c, :j + 2, :j + 1], e1, rcond=None)[0]
+                Y[c] = y
+                done[c] = np.linalg.norm(e1 - H[c, :j + 2, :j + 1] @ y) <= 0.5 * thr[c]
+            if np.all(done):
+                break
+        for c in range(k):
+            if Y[c] is not None:
+                X[:, c] += sum(Z[i][:, c] * Y[c][i] for i in range(len(Y[c])))
+        R = B - apply(X)
+        rn = np.linalg.norm(R, axis=0)
+    return X, its, True
+
+
 class ViscousLU(_FvSolver):
     """The force balance as FiPy assembles it, L β = b with L = −K (−ξV): SuperLU of K̂, kept and
-    reused while the mesh moves, by iterative refinement to a backward error of RTOL (refactorised
-    when that gets slow). The geometry (rigid modes, volumes) is read from the variables' mesh.
+    reused while the mesh moves as the preconditioner of GMRES (`_block_gmres`, both right-hand
+    sides at once) to a relative residual of RTOL per right-hand side, from the previous two
+    solutions extrapolated (refactorised when a solve needs more than REFACTOR_AFTER iterations,
+    or does not converge in MAX_KRYLOV). The geometry (rigid modes, volumes) is read from the
+    variables' mesh.
 
     rigid=True (ξ = 0, D2): the bordered system [[K, B], [Bᵀ, 0]] (β, λ) = (load, 0), B = V R,
     R = `rigid_modes`, yields the zero-mean, zero-mean-rotation velocity and removes the load's
@@ -192,42 +251,70 @@ class ViscousLU(_FvSolver):
     1ᵀK = 0 exactly, so λx,y = F/|Ω|; λrot makes the pinned values of K̂⁻¹(load − Bλ) vanish (then
     the pins carry no reaction and K β = load − Bλ); β is that solution projected V-orthogonally
     off R. After a solve: `multiplier` λ (3,), `residual` ‖load − Kβ − Bλ‖/‖load‖, `refinements`
-    (0: fresh factor), `stats` (factorisations, reused).
+    (GMRES iterations; 0: a fresh factor's direct solve met RTOL), `stats` (factorisations, reused).
+
+    State and determinism: a solve's result depends only on (matrix, right-hand side, state), the
+    state being the kept factor, the pins and the last two solutions (warm start); no timing or
+    other outside input enters. `reset()` drops that state (checkpoints: a reset solver and a fresh
+    one give bitwise-identical results from then on).
     """
 
     def __init__(self, rigid=True):
         super().__init__(tolerance=RTOL)
         self.rigid = rigid
-        self.pins, self.lu = None, None
         self.stats = {"factorisations": 0, "reused": 0}
+        self.reset()
+
+    def reset(self):
+        """Drop all history-dependent state: the kept factor, the pins and the Krylov warm start.
+
+        The result of a solve depends only on (matrix, right-hand side, this state), so a solver
+        reset at a checkpoint and a fresh solver (as a run restored from that checkpoint makes)
+        give bitwise-identical results from then on. `stats` (counters only) are kept."""
+        self.pins, self.lu, self._x0 = None, None, None
         self.multiplier, self.residual, self.refinements = np.zeros(3), np.nan, 0
 
     def _factor_solve(self, L, pins, rhs, kind):
-        """Solve L̂ X = rhs (2Nc, k), L̂ = L − Σ_pins e eᵀ (L̂ = −K̂, in FiPy's sign): refine with the
-        kept factor of the same kind, else factorise. L̂ is formed only to factorise; a refinement
-        step applies it as L X minus the pinned entries of X."""
-        its = 0
+        """Solve L̂ X = rhs (2Nc, k) to relative residual RTOL per column, L̂ = L − Σ_pins e eᵀ
+        (L̂ = −K̂, in FiPy's sign): GMRES preconditioned by the kept factor of the same kind, from
+        the previous solution of that kind (warm start), else factorise L̂ afresh. L̂ is formed only
+        to factorise; a matvec applies it as L X minus the pinned entries of X."""
+
+        def apply(X):
+            Y = L @ X
+            Y[pins] -= X[pins]
+            return Y
+
+        thr = RTOL * np.linalg.norm(rhs, axis=0)
         if self.lu is not None and self.lu[0] == kind:
-            lu = self.lu[1]
-            X = lu.solve(rhs)
-            anorm = _row_abs_sum_max(L, pins)  # ‖L̂‖∞
-            res_old = np.inf
-            while its < MAX_REFINE:
-                r = rhs - L @ X  # normwise backward error per column
-                r[pins] += X[pins]
-                res = np.max(np.abs(r).max(0) / (anorm * np.abs(X).max(0) + np.abs(rhs).max(0) + 1e-300))
-                if res <= RTOL:
-                    self.stats["reused"] += 1
-                    if its + 1 > STALE_AFTER:  # slow: factorise afresh next time
-                        self.lu = None
-                    return X, its + 1
-                if res > 0.2 * res_old:
-                    break
-                X += lu.solve(r)
-                res_old, its = res, its + 1
+            x0 = self._guess(rhs, kind)
+            X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, x0, thr, MAX_KRYLOV)
+            if ok:
+                self.stats["reused"] += 1
+                if its > REFACTOR_AFTER:  # slow: factorise afresh next time
+                    self.lu = None
+                self._remember(X, kind)
+                return X, its
         self.lu = (kind, spla.splu(_add_to_diagonal(L, pins, -1.0).tocsc(), **LU_OPTIONS))
         self.stats["factorisations"] += 1
-        return self.lu[1].solve(rhs), 0
+        X = self.lu[1].solve(rhs)
+        X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, X, thr, MAX_KRYLOV)
+        if not ok:
+            raise SolveError(f"viscous solve: no convergence to {RTOL:g} with a fresh factor")
+        self._remember(X, kind)
+        return X, its
+
+    def _guess(self, rhs, kind):
+        """Warm start: the last two solutions extrapolated linearly (the mesh and the state move
+        smoothly from step to step), the last one alone, or zero."""
+        k, x1, x2 = self._x0 if self._x0 is not None else (None, None, None)
+        if k != kind or x1.shape != rhs.shape:
+            return np.zeros_like(rhs)
+        return x1.copy() if x2 is None or not EXTRAPOLATE else 2.0 * x1 - x2
+
+    def _remember(self, X, kind):
+        k, x1 = self._x0[:2] if self._x0 is not None else (None, None)
+        self._x0 = (kind, X.copy(), x1 if k == kind and x1.shape == X.shape else None)
 
     def _solve_(self, L, x, b):
         # Worked in FiPy's sign, L = −K (−ξV) and b = −load; SuperLU's pivoting is by magnitude and
