@@ -211,18 +211,27 @@ def cell_volumes(points, triangles):
     return 0.5 * ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0]))
 
 
+def plane_first_row(v, dx, n):
+    """Per stencil entry k (vertex v[k], offset dx[k] = x_c − x_v): w_k (e0ᵀ N_v⁻¹ (1, dx_k)),
+    the weight of the value at x_c in the value at x_v of the weighted least-squares plane, with
+    w = 1/|dx|² and N_v = Σ_k w (1, dx)(1, dx)ᵀ (3 × 3, symmetric). N_v⁻¹'s first column in closed
+    form (cofactors over the determinant), vectorised; also returns det N_v (n,) and its trace.
+    Equal to a batched np.linalg.solve to round-off."""
+    w = 1.0 / np.sum(dx * dx, 1)
+    x, y = dx[:, 0], dx[:, 1]
+    s = [np.bincount(v, weights=q, minlength=n) for q in (w, w * x, w * y, w * x * x, w * x * y, w * y * y)]
+    s0, sx, sy, sxx, sxy, syy = s
+    c0, c1, c2 = sxx * syy - sxy * sxy, sy * sxy - sx * syy, sx * sxy - sy * sxx
+    det = s0 * c0 + sx * c1 + sy * c2
+    inv = 1.0 / np.where(det != 0, det, 1.0)
+    return w * (c0[v] + c1[v] * x + c2[v] * y) * inv[v], det, s0 + sxx + syy
+
+
 def interpolation(topo: Topology, points, centres) -> sp.csr_matrix:
     """P (Nv × Nc): vertex value = value at the vertex of the weighted least-squares plane through
     the stencil's cell-centre values, weights 1/|x_c − x_v|²; exact for linear fields."""
     v, c = topo.stencil_vertex, topo.stencil_cell
-    dx = centres[c] - points[v]
-    w = 1.0 / np.sum(dx * dx, 1)
-    basis = np.column_stack([np.ones(len(v)), dx])  # (K, 3)
-    outer = (w[:, None, None] * basis[:, :, None] * basis[:, None, :]).reshape(len(v), 9)
-    N = np.stack([np.bincount(v, weights=outer[:, k], minlength=topo.n_vertices) for k in range(9)], 1)
-    N = N.reshape(topo.n_vertices, 3, 3)
-    row0 = np.linalg.solve(N, np.broadcast_to(np.eye(3)[0], (topo.n_vertices, 3))[..., None])[..., 0]
-    weights = w * np.sum(row0[v] * basis, 1)
+    weights = plane_first_row(v, centres[c] - points[v], topo.n_vertices)[0]
     return sp.csr_matrix((weights, c, topo.pattern.p_indptr), shape=(topo.n_vertices, topo.n_cells))
 
 
@@ -253,12 +262,12 @@ def geometry(topo: Topology, points) -> Geometry:
     fi = np.flatnonzero(interior)
     # terms of Gt = (u_b − u_a)/|f|: +P for vertex b, −P for vertex a (b = faces[f, 1] when forward)
     f = pat.g_face
-    term = np.where(forward[f], pat.g_side, -pat.g_side) * P.data[pat.g_k] / length[f]
+    term = pat.g_side * P.data[pat.g_k] * (np.where(forward, 1.0, -1.0) / length)[f]
     Gt = sp.csr_matrix((np.bincount(pat.gt[0], term, len(pat.gt[1])), pat.gt[1], pat.gt[2]), shape=shape)
     en = np.sum(e * n, 1)
     et = np.sum(e * t, 1)
     # Gn = [(u_R − u_L) − (e·t) Gt u] / (e·n) on interior faces
-    gn = np.bincount(pat.gn[0], -et[f] / en[f] * term, len(pat.gn[1]))
+    gn = np.bincount(pat.gn[0], (-et / en)[f] * term, len(pat.gn[1]))
     gn += np.bincount(pat.gn_jump_r, 1.0 / en[fi], len(gn)) - np.bincount(pat.gn_jump_l, 1.0 / en[fi], len(gn))
     Gn = sp.csr_matrix((gn, pat.gn[1], pat.gn[2]), shape=shape)
     C = pat.C

@@ -22,6 +22,7 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
+from .geometry import plane_first_row
 from .parameters import LOADS
 
 
@@ -62,20 +63,15 @@ def split_weights(topo, geom, delta):
         return w0, 0
     v, c, s = sv[sel], sc[sel], side[sel]
     dx = geom.centres[c] - _vertex_points(topo, geom)[v]
-    w = 1.0 / np.sum(dx * dx, 1)
-    basis = np.column_stack([np.ones(len(v)), dx])
-    N = np.zeros((nv, 2, 3, 3))
-    np.add.at(N, (v, s), w[:, None, None] * basis[:, :, None] * basis[:, None, :])
-    scale = np.einsum("...ii->...", N)
-    good = (cnt >= 3) & (np.abs(np.linalg.det(N)) > 1e-10 * np.maximum(scale, 1e-300) ** 3)
-    N[~good] = np.eye(3)
-    row0 = np.linalg.solve(N, np.broadcast_to(np.eye(3)[0], (nv, 2, 3))[..., None])[..., 0]
+    # one weighted least-squares plane per (vertex, side): N (3 × 3) in closed form (geometry)
+    wp, det, scale = plane_first_row(2 * v + s, dx, 2 * nv)
+    good = (cnt >= 3) & (np.abs(det) > 1e-10 * np.maximum(scale, 1e-300) ** 3).reshape(nv, 2)
     ngood = good.sum(1)
     use = sel.copy()
     use[sel] = ngood[v] > 0  # keep P's row where neither side can carry a plane
     keep = ngood[v] > 0
     w1 = w0.copy()
-    w1[use] = (good[v, s] * w * np.sum(row0[v, s] * basis, 1) / np.maximum(ngood[v], 1))[keep]
+    w1[use] = (np.where(good[v, s], wp, 0.0) / np.maximum(ngood[v], 1))[keep]
     return w1, int(((cnt > 0).all(1) & (ngood > 0)).sum())
 
 
@@ -163,7 +159,6 @@ class Operator:
         self.inv, self.nnz = inv.ravel(), len(uniq)
         self.indices = (uniq % nc).astype(np.int32)
         self.indptr = np.r_[0, np.cumsum(np.bincount(uniq // nc, minlength=nc))].astype(np.int32)
-
     def blocks(self, geom, weights=None) -> dict:
         """{(c, d): K_cd (CSR, Nc × Nc)} for `geom`; `weights`: P's weights in stencil order
         (default geom.P's, see `split_weights`)."""
