@@ -41,7 +41,7 @@ from .stress import rigid_modes
 RTOL = 1e-10
 MAX_KRYLOV = 12  # GMRES iterations (preconditioned by the kept factor) before refactorising
 REFACTOR_AFTER = 4
-EXTRAPOLATE = True  # a kept factor whose solve needed more iterations than this is dropped after the solve
+EXTRAPOLATE = 2  # warm start: polynomial of this degree through the last solutions (0: the last one)  # a kept factor whose solve needed more iterations than this is dropped after the solve
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
 
@@ -305,16 +305,22 @@ class ViscousLU(_FvSolver):
         return X, its
 
     def _guess(self, rhs, kind):
-        """Warm start: the last two solutions extrapolated linearly (the mesh and the state move
-        smoothly from step to step), the last one alone, or zero."""
-        k, x1, x2 = self._x0 if self._x0 is not None else (None, None, None)
-        if k != kind or x1.shape != rhs.shape:
+        """Warm start: the last EXTRAPOLATE + 1 solutions of this kind (fewer if fewer are kept)
+        extrapolated by the polynomial through them (the mesh and the state move smoothly from
+        step to step), or zero."""
+        k, xs = self._x0 if self._x0 is not None else (None, [])
+        if k != kind or not xs or xs[0].shape != rhs.shape:
             return np.zeros_like(rhs)
-        return x1.copy() if x2 is None or not EXTRAPOLATE else 2.0 * x1 - x2
+        coef = {1: (1.0,), 2: (2.0, -1.0), 3: (3.0, -3.0, 1.0)}[len(xs)]
+        x = coef[0] * xs[0]
+        for c, xk in zip(coef[1:], xs[1:]):
+            x += c * xk
+        return x
 
     def _remember(self, X, kind):
-        k, x1 = self._x0[:2] if self._x0 is not None else (None, None)
-        self._x0 = (kind, X.copy(), x1 if k == kind and x1.shape == X.shape else None)
+        k, xs = self._x0 if self._x0 is not None else (None, [])
+        keep = xs[:EXTRAPOLATE] if k == kind and xs and xs[0].shape == X.shape else []
+        self._x0 = (kind, [X.copy()] + keep)
 
     def _solve_(self, L, x, b):
         # Worked in FiPy's sign, L = −K (−ξV) and b = −load; SuperLU's pivoting is by magnitude and

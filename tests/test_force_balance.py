@@ -15,6 +15,7 @@ from fvcell.geometry import Topology, geometry
 from fvcell.mesh import disk_mesh
 from fvcell.parameters import Initial, Model
 from fvcell.scenes import get_scene
+from fvcell.solvers import RTOL
 from validation.analytic import radial_velocity
 
 SIZES = (1000, 2500, 5000, 10000)
@@ -183,10 +184,135 @@ def test_kept_factor_is_reused_on_a_moving_mesh_with_equal_accuracy():
         g1 = geometry(topo, pts)
         warm = fb.solve(topo, g1, ra, rm, delta, m, solver=kept)
         cold = fb.solve(topo, g1, ra, rm, delta, m)
-        assert (warm.iterations > 0) == (step > 0)
+        assert cold.iterations == 0 and warm.residual <= 2 * RTOL  # 0: the fresh factor's direct solve
         assert np.abs(warm.beta - cold.beta).max() <= 1e-11 * np.abs(cold.beta).max()
         pts = pts + 1e-3 * (g1.P @ warm.beta)
     assert kept.stats == {"factorisations": 1, "reused": 3}
+
+
+def moving_sequence(n, steps, solver, tau=1e-3, reset_at=None):
+    """β, λ of `steps` force-balance solves on a mesh moved by x += τ P β, with `solver`
+    (reset() before step `reset_at`)."""
+    d, topo, g = case(n)
+    ra, rm = polarized_state(g)
+    delta = fb.periphery(g.centres, L)
+    m = Model(load="paper-weak-form")
+    pts, out = d.points.copy(), []
+    for step in range(steps):
+        if step == reset_at:
+            solver.reset()
+        g1 = geometry(topo, pts)
+        v = fb.solve(topo, g1, ra, rm, delta, m, solver=solver)
+        out.append((v.beta, v.multiplier, v.residual, v.iterations))
+        pts = pts + tau * (g1.P @ v.beta)
+    return out
+
+
+def test_reset_gives_bitwise_identical_results_to_a_fresh_solver():
+    """The checkpoint contract: a solver reset() at step k and a fresh solver started at step k
+    (a run restored from a checkpoint) give bitwise-identical results afterwards; without reset()
+    the kept factor and warm start do change the last bits (so the test can fail)."""
+    from fvcell.solvers import ViscousLU
+
+    n, k, steps = 1000, 4, 9
+    reset = moving_sequence(n, steps, ViscousLU(), reset_at=k)
+    kept = moving_sequence(n, steps, ViscousLU())
+    d, topo, g = case(n)
+    ra, rm = polarized_state(g)
+    delta = fb.periphery(g.centres, L)
+    m = Model(load="paper-weak-form")
+    # the fresh solver restarts from the reset run's mesh at step k
+    pts = d.points.copy()
+    for step in range(k):
+        pts = pts + 1e-3 * (geometry(topo, pts).P @ reset[step][0])
+    fresh, s = [], ViscousLU()
+    for step in range(k, steps):
+        g1 = geometry(topo, pts)
+        v = fb.solve(topo, g1, ra, rm, delta, m, solver=s)
+        fresh.append((v.beta, v.multiplier))
+        pts = pts + 1e-3 * (g1.P @ v.beta)
+    for (b1, l1, *_), (b2, l2) in zip(reset[k:], fresh):
+        assert np.array_equal(b1, b2) and np.array_equal(l1, l2)
+    assert not all(np.array_equal(a[0], b[0]) for a, b in zip(kept[k:], reset[k:]))
+    # determinism: the same sequence twice
+    again = moving_sequence(n, steps, ViscousLU(), reset_at=k)
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(again, reset))
+
+
+def test_relaxed_tolerance_solve_agrees_with_a_direct_sparse_solve():
+    """With a kept (stale) factor and the warm start, the pinned system's solution meets the
+    stated relative residual RTOL per right-hand side and agrees with scipy's spsolve of the same
+    pinned matrix to far below the discretisation error (measured 7e-12 relative, asserted 1e-8)."""
+    import scipy.sparse.linalg as spla
+
+    from fvcell.solvers import ViscousLU
+
+    d, topo, g = case(2500)
+    ra, rm = polarized_state(g)
+    delta = fb.periphery(g.centres, L)
+    m = Model(load="paper-weak-form")
+    s, pts, op = ViscousLU(), d.points.copy(), fb.Operator(topo)
+    for step in range(8):
+        g1 = geometry(topo, pts)
+        v = fb.solve(topo, g1, ra, rm, delta, m, solver=s)
+        pts = pts + 1e-3 * (g1.P @ v.beta)
+    assert s.stats["factorisations"] == 1 and v.residual <= 2 * RTOL
+    pin = np.zeros(2 * topo.n_cells)
+    pin[s.pins] = 1.0
+    A = op.matrix(g1, pin, fb.split_weights(topo, g1, delta)[0])
+    R = fb.rigid_modes(g1)
+    V2 = np.r_[g1.volumes, g1.volumes]
+    lam_t = v.net_force / g1.volumes.sum()
+    b = np.r_[v.load[:, 0], v.load[:, 1]] - (V2[:, None] * R[:, :2]) @ lam_t - v.multiplier[2] * V2 * R[:, 2]
+    z = spla.spsolve(A.tocsc(), b)  # K̂ z = load − Bλ: z is β up to its rigid part
+    z = z - R @ np.linalg.solve(R.T @ (V2[:, None] * R), R.T @ (V2 * z))
+    flat = np.r_[v.beta[:, 0], v.beta[:, 1]]
+    print(f"\nkept factor, 8 steps: max|β − β_direct| / max|β_direct| = {np.abs(flat - z).max() / np.abs(z).max():.1e}")
+    assert np.abs(flat - z).max() <= 1e-8 * np.abs(z).max()
+
+
+def test_krylov_converges_with_a_stale_factor_and_refactorises_when_too_stale():
+    """A factor kept over a mesh moved 30x faster than the paper's step (τ = 3e-2): GMRES needs
+    more iterations but meets RTOL without refactorising; a factor of a very different mesh
+    (the moved mesh against the initial one, τ = 0.3) is dropped and the solve is still right."""
+    from fvcell.solvers import MAX_KRYLOV, ViscousLU
+
+    s = ViscousLU()
+    seq = moving_sequence(1000, 6, s, tau=3e-2)
+    assert s.stats["factorisations"] == 1 and max(r[3] for r in seq) >= 2
+    assert all(r[2] <= 2 * RTOL for r in seq)
+    d, topo, g = case(1000)
+    ra, rm = polarized_state(g)
+    delta = fb.periphery(g.centres, L)
+    m = Model(load="paper-weak-form")
+    s = ViscousLU()
+    v0 = fb.solve(topo, g, ra, rm, delta, m, solver=s)
+    pts = d.points + 0.3 * (g.P @ v0.beta) / np.abs(v0.beta).max() * np.sin(3 * d.points[:, ::-1])
+    g1 = geometry(topo, pts)
+    v = fb.solve(topo, g1, ra, rm, delta, m, solver=s)
+    cold = fb.solve(topo, g1, ra, rm, delta, m)
+    assert v.residual <= 2 * RTOL and np.abs(v.beta - cold.beta).max() <= 1e-8 * np.abs(cold.beta).max()
+    assert s.stats["factorisations"] + s.stats["reused"] == 2
+    print(f"\nvery stale factor: {s.stats}, iterations {v.iterations} (max {MAX_KRYLOV})")
+
+
+def test_block_gmres_meets_the_true_residual_with_a_perturbed_preconditioner():
+    import scipy.sparse.linalg as spla
+
+    from fvcell.solvers import _block_gmres
+
+    rng = np.random.default_rng(0)
+    n = 400
+    A = sp.random(n, n, density=0.02, random_state=1) + sp.diags(4.0 + rng.random(n))
+    A = A.tocsc()
+    lu = spla.splu((A + 0.3 * sp.random(n, n, density=0.01, random_state=2)).tocsc())
+    B = rng.standard_normal((n, 2))
+    thr = 1e-10 * np.linalg.norm(B, axis=0)
+    X, its, ok = _block_gmres(lambda X: A @ X, lu.solve, B, np.zeros_like(B), thr, 40)
+    assert ok and its >= 2 and np.all(np.linalg.norm(B - A @ X, axis=0) <= thr)
+    X2, its2, ok2 = _block_gmres(lambda X: A @ X, lu.solve, B, X, thr, 40)
+    assert ok2 and its2 == 0 and np.array_equal(X2, X)
+    assert not _block_gmres(lambda X: A @ X, lu.solve, B, np.zeros_like(B), thr, 1)[2]
 
 
 # ------------------------------------------------------------------------------------------------
