@@ -7,7 +7,7 @@ ViscousLU solver) cold (assembly + SuperLU factorisation + solve, given a Geomet
 moving-mesh sequence, x += τ P β with τ = 1e-3, reusing the kept factor), a breakdown
 (assembly, interface weights, loads, factorisation, triangular solves), the alternatives measured
 against it (deferred correction on the factored two-point part, with Richardson and with GMRES, to
-the same backward error; the bordered matrix factorised directly with its dense rows), cProfile
+ViscousLU's relative residual RTOL; the bordered matrix factorised directly with its dense rows), cProfile
 top entries, and the stock-FiPy oracle's sweeps (count, time per sweep, FiPy's matrix build per sweep).
 Writes results/benchmarks/force_balance.json. The machine may be shared: every time is the minimum
 over repeats, and the load average is recorded.
@@ -87,7 +87,6 @@ def deferred_correction(A, T, rhs, method):
     """Solve A X = rhs with the factor of T: Richardson (x += T⁻¹ r) or GMRES preconditioned by T⁻¹."""
     t0 = time.perf_counter()
     lu = spla.splu(T, **LU_OPTIONS)
-    anorm = np.max(abs(A).sum(axis=1))
     its, X = [], np.zeros_like(rhs)
     for k in range(rhs.shape[1]):
         b = rhs[:, k]
@@ -95,13 +94,13 @@ def deferred_correction(A, T, rhs, method):
             x = lu.solve(b)
             for it in range(1, 2000):
                 r = b - A @ x
-                if np.abs(r).max() <= RTOL * (anorm * np.abs(x).max() + np.abs(b).max()):
+                if np.linalg.norm(r) <= RTOL * np.linalg.norm(b):  # ViscousLU's criterion
                     break
                 x += lu.solve(r)
             its.append(it)
         else:
             count = [0]
-            x, info = spla.gmres(A, b, M=spla.LinearOperator(A.shape, lu.solve), rtol=1e-12, restart=100,
+            x, info = spla.gmres(A, b, M=spla.LinearOperator(A.shape, lu.solve), rtol=RTOL, restart=100,
                                  maxiter=3, callback=lambda _r: count.__setitem__(0, count[0] + 1),
                                  callback_type="pr_norm")
             its.append(count[0])
