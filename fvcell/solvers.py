@@ -88,11 +88,34 @@ class _Matrix(_ScipyMeshMatrix):
                 self.matrix = sp.csr_matrix((np.concatenate([A.data, B.data]), np.concatenate([A.indices, B.indices]),
                                              A.indptr + B.indptr), shape=A.shape)
                 return self
+            if A.shape == B.shape and A.nnz and B.nnz and A.indices.max() < B.indices.min():
+                self.matrix = _merge_columns(A, B)  # the variables of one equation: side by side
+                return self
         return super()._iadd(other, sign)
 
     def putDiagonal(self, vector):  # FiPy's writes in place: never into an aliased matrix
         self.matrix = self.matrix.copy()
         super().putDiagonal(vector)
+
+
+def _merge_columns(A, B):
+    """A + B for CSR matrices whose columns are disjoint, all of A's left of all of B's: each row
+    is A's row then B's, without arithmetic. Exact zeros are dropped as scipy's sum drops them,
+    so the result equals A + B entry for entry and in pattern."""
+    n = A.shape[0]
+    ca, cb = np.diff(A.indptr), np.diff(B.indptr)
+    pa = np.arange(A.nnz) + np.repeat(B.indptr[:-1], ca)
+    pb = np.arange(B.nnz) + np.repeat(A.indptr[1:], cb)
+    data = np.empty(A.nnz + B.nnz, np.result_type(A.data, B.data))
+    idx = np.empty(A.nnz + B.nnz, np.result_type(A.indices, B.indices))
+    data[pa], data[pb] = A.data, B.data
+    idx[pa], idx[pb] = A.indices, B.indices
+    C = sp.csr_matrix((data, idx, A.indptr + B.indptr), shape=(n, A.shape[1]))
+    if not (A.has_sorted_indices and B.has_sorted_indices):
+        C.sort_indices()
+    if np.any(data == 0):
+        C.eliminate_zeros()
+    return C
 
 
 def _first_row(A):
