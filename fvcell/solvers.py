@@ -32,16 +32,19 @@ from fipy.solvers.scipy.scipySolver import ScipySolver
 from .stress import rigid_modes
 
 # Viscous solve tolerance: relative residual ‖r_j‖₂ <= RTOL ‖b_j‖₂ of each right-hand side of the
-# pinned system. Why 1e-10: the reported `residual` is then ~1e-10, 100x below
-# simulation.RESIDUAL_LIMIT = 1e-8; the forward error it allows, <= κ(K̂)·1e-10 with κ ~ 1e3–1e5 over
-# 1k–50k cells (and far less in practice: the residual's rough modes are the well-conditioned ones),
-# stays well under the discretisation error of β (~1e-4 at 5k cells); the round-off floor of
-# ‖r‖/‖b‖ is ~1e-12 at 5k and ~1e-11 at 50k (‖K̂‖ max|x| / max|b| ~ 7e4 and growing as 1/h²), so
-# 1e-10 is reachable at every size. The series it changes: README / benchmarks/series_regression.py.
+# pinned system (was: backward error 1e-15, 4–5 triangular solves a step). Why 1e-10: the reported
+# `residual` is then ~1e-10, 100x below simulation.RESIDUAL_LIMIT = 1e-8; the forward error it
+# allows, <= κ·1e-10, stays far below the discretisation error of β (~1e-4 at 5k cells): measured
+# against spsolve 7e-12 relative with a factor kept over 8 moving steps (tests/test_force_balance),
+# and the series of benchmarks/series_regression.py move by <= 2e-13 relative in area and mass,
+# <= 8e-10 in any column. The round-off floor of ‖r‖/‖b‖ (‖K̂‖ max|x| / max|b| ~ 7e3 and 7e4 for
+# the two right-hand sides at 5k cells, growing as 1/h²) is ~1e-12 at 5k and, extrapolated, a few
+# 1e-11 at 50k (where the measured residuals stay <= 1.1e-10), so 1e-10 is reachable up to ~50k;
+# beyond, a fresh factor's solve is accepted at the floor (see `ViscousLU._factor_solve`).
 RTOL = 1e-10
 MAX_KRYLOV = 12  # GMRES iterations (preconditioned by the kept factor) before refactorising
-REFACTOR_AFTER = 4
-EXTRAPOLATE = 2  # warm start: polynomial of this degree through the last solutions (0: the last one)  # a kept factor whose solve needed more iterations than this is dropped after the solve
+REFACTOR_AFTER = 4  # a kept factor whose solve needed more iterations than this is dropped after the solve
+EXTRAPOLATE = 2  # warm start: the polynomial of this degree through the last solutions (0: the last one)
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
 
@@ -189,15 +192,6 @@ class ShermanMorrison(_FvSolver):
         return y - z * ((w @ y) / (1.0 + w @ z))
 
 
-def _row_abs_sum_max(L, pins):
-    """‖L − Σ_pins e eᵀ‖∞ (max row sum of |entries|), L in CSR with no empty rows."""
-    rows = np.add.reduceat(np.abs(L.data), L.indptr[:-1])
-    if len(pins):
-        d = np.asarray(L[pins, pins]).ravel()
-        rows[pins] += np.abs(d - 1.0) - np.abs(d)
-    return rows.max()
-
-
 def _add_to_diagonal(A, rows, value):
     """A (CSR) + value at the diagonal entries (rows, rows): in a copy of the values when the
     pattern holds them, else by a sparse sum."""
@@ -266,9 +260,10 @@ def _block_gmres(apply, prec, B, X0, thr, maxit):
 class ViscousLU(_FvSolver):
     """The force balance as FiPy assembles it, L β = b with L = −K (−ξV): SuperLU of K̂, kept and
     reused while the mesh moves as the preconditioner of GMRES (`_block_gmres`, both right-hand
-    sides at once) to a relative residual of RTOL per right-hand side, from the previous two
-    solutions extrapolated (refactorised when a solve needs more than REFACTOR_AFTER iterations,
-    or does not converge in MAX_KRYLOV). The geometry (rigid modes, volumes) is read from the
+    sides at once) to a relative residual of RTOL per right-hand side, from the last three
+    solutions extrapolated quadratically (EXTRAPOLATE; refactorised when a solve needs more than
+    REFACTOR_AFTER iterations, or does not converge in MAX_KRYLOV). A factor costs ~60 triangular
+    solves at 5k cells; on the paper's runs one factor serves hundreds of steps at 0–2 iterations. The geometry (rigid modes, volumes) is read from the
     variables' mesh.
 
     rigid=True (ξ = 0, D2): the bordered system [[K, B], [Bᵀ, 0]] (β, λ) = (load, 0), B = V R,
@@ -281,7 +276,7 @@ class ViscousLU(_FvSolver):
     (GMRES iterations; 0: a fresh factor's direct solve met RTOL), `stats` (factorisations, reused).
 
     State and determinism: a solve's result depends only on (matrix, right-hand side, state), the
-    state being the kept factor, the pins and the last two solutions (warm start); no timing or
+    state being the kept factor, the pins and the last three solutions (warm start); no timing or
     other outside input enters. `reset()` drops that state (checkpoints: a reset solver and a fresh
     one give bitwise-identical results from then on).
     """
@@ -304,7 +299,8 @@ class ViscousLU(_FvSolver):
     def _factor_solve(self, L, pins, rhs, kind):
         """Solve L̂ X = rhs (2Nc, k) to relative residual RTOL per column, L̂ = L − Σ_pins e eᵀ
         (L̂ = −K̂, in FiPy's sign): GMRES preconditioned by the kept factor of the same kind, from
-        the previous solution of that kind (warm start), else factorise L̂ afresh. L̂ is formed only
+        the extrapolated previous solutions of that kind (warm start), else factorise L̂ afresh and
+        start from its direct solve. L̂ is formed only
         to factorise; a matvec applies it as L X minus the pinned entries of X."""
 
         def apply(X):
@@ -326,8 +322,11 @@ class ViscousLU(_FvSolver):
         self.stats["factorisations"] += 1
         X = self.lu[1].solve(rhs)
         X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, X, thr, MAX_KRYLOV)
-        if not ok:
-            raise SolveError(f"viscous solve: no convergence to {RTOL:g} with a fresh factor")
+        # not ok: RTOL under the round-off floor (meshes far finer than 50k cells); the fresh
+        # factor's refined solve is then as good as the arithmetic allows, and the caller's
+        # residual (simulation.RESIDUAL_LIMIT) judges it
+        if not np.all(np.isfinite(X)):
+            raise SolveError("viscous solve returned non-finite values")
         self._remember(X, kind)
         return X, its
 
