@@ -6,7 +6,8 @@
   it does not reach the tolerance. Column sums of K vanish, so the mass error is bounded by the
   residual sum (≈1e-16 relative).
 - `ShermanMorrison`: the same plus the rank-one G-actin coupling of `terms.NonlocalCouplingTerm`.
-- `ViscousLU`: the coupled force balance `eq_x & eq_y` (eqs 2.4a, 3.26–3.28), rigid modes (D2).
+- `ViscousLU`: the coupled force balance `eq_x & eq_y` (eqs 2.4a, 3.26–3.28), rigid modes (D2):
+  a kept SuperLU factor preconditioning GMRES across steps, to relative residual RTOL = 1e-10.
 
 They share one matrix class, FiPy's scipy matrix with two shortcuts that FiPy's own add in
 `_BinaryTerm`/`_CoupledBinaryTerm` assembly allows: zeroing a cached matrix drops it instead of
@@ -30,9 +31,20 @@ from fipy.solvers.scipy.scipySolver import ScipySolver
 
 from .stress import rigid_modes
 
-RTOL = 1e-15  # viscous: backward error max|r| / (‖A‖∞ max|x| + max|b|) accepted from a reused factor
-MAX_REFINE = 8  # refinement steps with a kept factor before refactorising
-STALE_AFTER = 5  # a kept factor that needed more steps than this is dropped after the solve
+# Viscous solve tolerance: relative residual ‖r_j‖₂ <= RTOL ‖b_j‖₂ of each right-hand side of the
+# pinned system (was: backward error 1e-15, 4–5 triangular solves a step). Why 1e-10: the reported
+# `residual` is then ~1e-10, 100x below simulation.RESIDUAL_LIMIT = 1e-8; the forward error it
+# allows, <= κ·1e-10, stays far below the discretisation error of β (~1e-4 at 5k cells): measured
+# against spsolve 7e-12 relative with a factor kept over 8 moving steps (tests/test_force_balance),
+# and the series of benchmarks/series_regression.py move by <= 2e-13 relative in area and mass,
+# <= 8e-10 in any column. The round-off floor of ‖r‖/‖b‖ (‖K̂‖ max|x| / max|b| ~ 7e3 and 7e4 for
+# the two right-hand sides at 5k cells, growing as 1/h²) is ~1e-12 at 5k and, extrapolated, a few
+# 1e-11 at 50k (where the measured residuals stay <= 1.1e-10), so 1e-10 is reachable up to ~50k;
+# beyond, a fresh factor's solve is accepted at the floor (see `ViscousLU._factor_solve`).
+RTOL = 1e-10
+MAX_KRYLOV = 12  # GMRES iterations (preconditioned by the kept factor) before refactorising
+REFACTOR_AFTER = 4  # a kept factor whose solve needed more iterations than this is dropped after the solve
+EXTRAPOLATE = 2  # warm start: the polynomial of this degree through the last solutions (0: the last one)
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
 
@@ -79,11 +91,34 @@ class _Matrix(_ScipyMeshMatrix):
                 self.matrix = sp.csr_matrix((np.concatenate([A.data, B.data]), np.concatenate([A.indices, B.indices]),
                                              A.indptr + B.indptr), shape=A.shape)
                 return self
+            if A.shape == B.shape and A.nnz and B.nnz and A.indices.max() < B.indices.min():
+                self.matrix = _merge_columns(A, B)  # the variables of one equation: side by side
+                return self
         return super()._iadd(other, sign)
 
     def putDiagonal(self, vector):  # FiPy's writes in place: never into an aliased matrix
         self.matrix = self.matrix.copy()
         super().putDiagonal(vector)
+
+
+def _merge_columns(A, B):
+    """A + B for CSR matrices whose columns are disjoint, all of A's left of all of B's: each row
+    is A's row then B's, without arithmetic. Exact zeros are dropped as scipy's sum drops them,
+    so the result equals A + B entry for entry and in pattern."""
+    n = A.shape[0]
+    ca, cb = np.diff(A.indptr), np.diff(B.indptr)
+    pa = np.arange(A.nnz) + np.repeat(B.indptr[:-1], ca)
+    pb = np.arange(B.nnz) + np.repeat(A.indptr[1:], cb)
+    data = np.empty(A.nnz + B.nnz, np.result_type(A.data, B.data))
+    idx = np.empty(A.nnz + B.nnz, np.result_type(A.indices, B.indices))
+    data[pa], data[pb] = A.data, B.data
+    idx[pa], idx[pb] = A.indices, B.indices
+    C = sp.csr_matrix((data, idx, A.indptr + B.indptr), shape=(n, A.shape[1]))
+    if not (A.has_sorted_indices and B.has_sorted_indices):
+        C.sort_indices()
+    if np.any(data == 0):
+        C.eliminate_zeros()
+    return C
 
 
 def _first_row(A):
@@ -157,15 +192,6 @@ class ShermanMorrison(_FvSolver):
         return y - z * ((w @ y) / (1.0 + w @ z))
 
 
-def _row_abs_sum_max(L, pins):
-    """‖L − Σ_pins e eᵀ‖∞ (max row sum of |entries|), L in CSR with no empty rows."""
-    rows = np.add.reduceat(np.abs(L.data), L.indptr[:-1])
-    if len(pins):
-        d = np.asarray(L[pins, pins]).ravel()
-        rows[pins] += np.abs(d - 1.0) - np.abs(d)
-    return rows.max()
-
-
 def _add_to_diagonal(A, rows, value):
     """A (CSR) + value at the diagonal entries (rows, rows): in a copy of the values when the
     pattern holds them, else by a sparse sum."""
@@ -180,10 +206,65 @@ def _add_to_diagonal(A, rows, value):
     return A + sp.csr_matrix((np.full(len(rows), value), (rows, rows)), shape=A.shape)
 
 
+def _block_gmres(apply, prec, B, X0, thr, maxit):
+    """Right-preconditioned GMRES for the k columns of A X = B at once (one `prec` and one `apply`
+    on an (n, k) block per iteration; k independent Krylov spaces, modified Gram–Schmidt), from X0,
+    until ‖B_j − A X_j‖₂ <= thr_j for every column: the true residual of X0, then updated as
+    R − Σ (A Z_i) y_i (no matvec; equal to the true one to round-off, ~1e-12 relative here, far
+    below the thresholds; the caller computes the true residual of its result).
+    Returns (X, iterations, converged); iterations 0 when X0 already meets thr. Deterministic:
+    the result depends only on the arguments."""
+    X = X0.copy()
+    R = B - apply(X)
+    rn = np.linalg.norm(R, axis=0)
+    its, k = 0, B.shape[1]
+    while not np.all(rn <= thr):
+        if its >= maxit:
+            return X, its, False
+        m = maxit - its
+        V, Z, AZ = [R / np.where(rn > 0, rn, 1.0)], [], []
+        H = np.zeros((k, m + 1, m))
+        Y = [None] * k
+        done = rn <= thr
+        for j in range(m):
+            Z.append(prec(V[j]))
+            W = apply(Z[j])
+            AZ.append(W)
+            for i in range(j + 1):
+                h = np.sum(V[i] * W, 0)
+                H[:, i, j] = h
+                W = W - V[i] * h
+            hn = np.linalg.norm(W, axis=0)
+            H[:, j + 1, j] = hn
+            V.append(W / np.where(hn > 0, hn, 1.0))
+            its += 1
+            for c in range(k):
+                if done[c]:
+                    continue
+                e1 = np.zeros(j + 2)
+                e1[0] = rn[c]
+                y = np.linalg.lstsq(H[c, :j + 2, :j + 1], e1, rcond=None)[0]
+                Y[c] = y
+                done[c] = np.linalg.norm(e1 - H[c, :j + 2, :j + 1] @ y) <= 0.5 * thr[c]
+            if np.all(done):
+                break
+        R = R.copy()
+        for c in range(k):
+            if Y[c] is not None:
+                X[:, c] += sum(Z[i][:, c] * Y[c][i] for i in range(len(Y[c])))
+                R[:, c] -= sum(AZ[i][:, c] * Y[c][i] for i in range(len(Y[c])))
+        rn = np.linalg.norm(R, axis=0)  # the updated residual (no matvec), equal to B − A X to round-off
+    return X, its, True
+
+
 class ViscousLU(_FvSolver):
     """The force balance as FiPy assembles it, L β = b with L = −K (−ξV): SuperLU of K̂, kept and
-    reused while the mesh moves, by iterative refinement to a backward error of RTOL (refactorised
-    when that gets slow). The geometry (rigid modes, volumes) is read from the variables' mesh.
+    reused while the mesh moves as the preconditioner of GMRES (`_block_gmres`, both right-hand
+    sides at once) to a relative residual of RTOL per right-hand side, from the last three
+    solutions extrapolated quadratically (EXTRAPOLATE; refactorised when a solve needs more than
+    REFACTOR_AFTER iterations, or does not converge in MAX_KRYLOV). A factor costs ~60 triangular
+    solves at 5k cells; on the paper's runs one factor serves hundreds of steps at 0–2 iterations. The geometry (rigid modes, volumes) is read from the
+    variables' mesh.
 
     rigid=True (ξ = 0, D2): the bordered system [[K, B], [Bᵀ, 0]] (β, λ) = (load, 0), B = V R,
     R = `rigid_modes`, yields the zero-mean, zero-mean-rotation velocity and removes the load's
@@ -192,42 +273,80 @@ class ViscousLU(_FvSolver):
     1ᵀK = 0 exactly, so λx,y = F/|Ω|; λrot makes the pinned values of K̂⁻¹(load − Bλ) vanish (then
     the pins carry no reaction and K β = load − Bλ); β is that solution projected V-orthogonally
     off R. After a solve: `multiplier` λ (3,), `residual` ‖load − Kβ − Bλ‖/‖load‖, `refinements`
-    (0: fresh factor), `stats` (factorisations, reused).
+    (GMRES iterations; 0: a fresh factor's direct solve met RTOL), `stats` (factorisations, reused).
+
+    State and determinism: a solve's result depends only on (matrix, right-hand side, state), the
+    state being the kept factor, the pins and the last three solutions (warm start); no timing or
+    other outside input enters. `reset()` drops that state (checkpoints: a reset solver and a fresh
+    one give bitwise-identical results from then on).
     """
 
     def __init__(self, rigid=True):
         super().__init__(tolerance=RTOL)
         self.rigid = rigid
-        self.pins, self.lu = None, None
         self.stats = {"factorisations": 0, "reused": 0}
+        self.reset()
+
+    def reset(self):
+        """Drop all history-dependent state: the kept factor, the pins and the Krylov warm start.
+
+        The result of a solve depends only on (matrix, right-hand side, this state), so a solver
+        reset at a checkpoint and a fresh solver (as a run restored from that checkpoint makes)
+        give bitwise-identical results from then on. `stats` (counters only) are kept."""
+        self.pins, self.lu, self._x0 = None, None, None
         self.multiplier, self.residual, self.refinements = np.zeros(3), np.nan, 0
 
     def _factor_solve(self, L, pins, rhs, kind):
-        """Solve L̂ X = rhs (2Nc, k), L̂ = L − Σ_pins e eᵀ (L̂ = −K̂, in FiPy's sign): refine with the
-        kept factor of the same kind, else factorise. L̂ is formed only to factorise; a refinement
-        step applies it as L X minus the pinned entries of X."""
-        its = 0
+        """Solve L̂ X = rhs (2Nc, k) to relative residual RTOL per column, L̂ = L − Σ_pins e eᵀ
+        (L̂ = −K̂, in FiPy's sign): GMRES preconditioned by the kept factor of the same kind, from
+        the extrapolated previous solutions of that kind (warm start), else factorise L̂ afresh and
+        start from its direct solve. L̂ is formed only
+        to factorise; a matvec applies it as L X minus the pinned entries of X."""
+
+        def apply(X):
+            Y = L @ X
+            Y[pins] -= X[pins]
+            return Y
+
+        thr = RTOL * np.linalg.norm(rhs, axis=0)
         if self.lu is not None and self.lu[0] == kind:
-            lu = self.lu[1]
-            X = lu.solve(rhs)
-            anorm = _row_abs_sum_max(L, pins)  # ‖L̂‖∞
-            res_old = np.inf
-            while its < MAX_REFINE:
-                r = rhs - L @ X  # normwise backward error per column
-                r[pins] += X[pins]
-                res = np.max(np.abs(r).max(0) / (anorm * np.abs(X).max(0) + np.abs(rhs).max(0) + 1e-300))
-                if res <= RTOL:
-                    self.stats["reused"] += 1
-                    if its + 1 > STALE_AFTER:  # slow: factorise afresh next time
-                        self.lu = None
-                    return X, its + 1
-                if res > 0.2 * res_old:
-                    break
-                X += lu.solve(r)
-                res_old, its = res, its + 1
+            x0 = self._guess(rhs, kind)
+            X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, x0, thr, MAX_KRYLOV)
+            if ok:
+                self.stats["reused"] += 1
+                if its > REFACTOR_AFTER:  # slow: factorise afresh next time
+                    self.lu = None
+                self._remember(X, kind)
+                return X, its
         self.lu = (kind, spla.splu(_add_to_diagonal(L, pins, -1.0).tocsc(), **LU_OPTIONS))
         self.stats["factorisations"] += 1
-        return self.lu[1].solve(rhs), 0
+        X = self.lu[1].solve(rhs)
+        X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, X, thr, MAX_KRYLOV)
+        # not ok: RTOL under the round-off floor (meshes far finer than 50k cells); the fresh
+        # factor's refined solve is then as good as the arithmetic allows, and the caller's
+        # residual (simulation.RESIDUAL_LIMIT) judges it
+        if not np.all(np.isfinite(X)):
+            raise SolveError("viscous solve returned non-finite values")
+        self._remember(X, kind)
+        return X, its
+
+    def _guess(self, rhs, kind):
+        """Warm start: the last EXTRAPOLATE + 1 solutions of this kind (fewer if fewer are kept)
+        extrapolated by the polynomial through them (the mesh and the state move smoothly from
+        step to step), or zero."""
+        k, xs = self._x0 if self._x0 is not None else (None, [])
+        if k != kind or not xs or xs[0].shape != rhs.shape:
+            return np.zeros_like(rhs)
+        coef = {1: (1.0,), 2: (2.0, -1.0), 3: (3.0, -3.0, 1.0)}[len(xs)]
+        x = coef[0] * xs[0]
+        for c, xk in zip(coef[1:], xs[1:]):
+            x += c * xk
+        return x
+
+    def _remember(self, X, kind):
+        k, xs = self._x0 if self._x0 is not None else (None, [])
+        keep = xs[:EXTRAPOLATE] if k == kind and xs and xs[0].shape == X.shape else []
+        self._x0 = (kind, [X.copy()] + keep)
 
     def _solve_(self, L, x, b):
         # Worked in FiPy's sign, L = −K (−ξV) and b = −load; SuperLU's pivoting is by magnitude and
