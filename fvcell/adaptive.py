@@ -4,11 +4,12 @@ Each step is tried with the controller's step τ; the trial's local error estima
 the new level against the linear extrapolation of the last two, per cell for ρa and ρm, per vertex
 for x) is weighed as in SUNDIALS, a weighted RMS with pointwise relative weights,
 
-    err = max over parts of ( Σ_i w_i (est_i / (atol + rtol |value_i|))² )^(1/2),
+    err = max over parts of ( Σ_i w_i (est_i / (atol + rtol s_i))² )^(1/2),   s_i = max(|value_i|, FLOOR max|value|),
 
 w_i = V_i/|Ω| for the fields (so a relative error in the thin periphery, where ρa switches to its
 low state, counts as much as one in the bulk) and 1/N_v for the vertices, whose value is the RMS
-radius,
+radius. The floor (1 % of the field's largest value) keeps cells where a field vanishes (the
+polarized cell's rear has ρa = 0 at t = 0) from demanding an absolute accuracy of atol;
 and the step is accepted when err ≤ 1, else retried with a smaller τ. The next step is Gustafsson's
 PI choice (Hairer & Wanner, Solving ODEs II, §IV.8), for an estimate of order k = 2 in τ,
 
@@ -59,6 +60,7 @@ PI = (0.7, 0.4)      # Gustafsson's exponents, divided by ORDER
 FAIL_FACTOR = 0.25   # τ after a failed (not just inaccurate) step
 MAX_REJECTS = 12     # rejections in a row before the run stops
 ERR_FLOOR = 1e-10    # an estimate of exactly 0 (a stationary state) grows the step by RATIO[1]
+FLOOR = 1e-2         # values below this fraction of a field's largest count as that fraction
 GROWTH_STEP = 1.0    # τ g'ρcyt at most this where the kinetics grow
 
 
@@ -100,8 +102,12 @@ class Controller:
         """The weighted error of a trial's estimate (0 for a step without one: the first)."""
         if not change:
             return 0.0
-        return max(float(np.sqrt(w @ (est / (self.atol + self.rtol * np.abs(val))) ** 2))
-                   for est, val, w in change.values())
+        out = 0.0
+        for est, val, w in change.values():
+            mag = np.abs(val)
+            scale = self.atol + self.rtol * np.maximum(mag, FLOOR * mag.max())
+            out = max(out, float(np.sqrt(w @ (est / np.maximum(scale, 1e-300)) ** 2)))
+        return out
 
     def next_step(self, t: float, stops, limit: float = math.inf) -> tuple[float, float | None]:
         """(τ, t_new): the step to try from t (at most `limit`), with t_new the stop it lands on

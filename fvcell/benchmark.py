@@ -1,13 +1,17 @@
 """`fvcell benchmark`: time the default scene's steps and write the per-step split to JSON.
 
-Not a test: timings are written to a file, never asserted. Run it on an otherwise idle machine;
-it pins numpy's BLAS threads to one by default only if OMP_NUM_THREADS is unset (it is not set here).
+Not a test: timings are written to a file, never asserted. Run it on an otherwise idle machine, with
+one BLAS thread set before Python starts (`OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 fvcell
+benchmark`): nothing here can pin the threads once numpy is loaded, and a multithreaded OpenBLAS
+on a busy 2-core machine made the transport's BiCGSTAB 40x slower at 20k cells. The JSON records
+the setting it ran with.
 """
 from __future__ import annotations
 
 import cProfile
 import io
 import json
+import os
 import platform
 import pstats
 import time
@@ -48,6 +52,7 @@ def step_benchmark(cells: int = 5000, steps: int = 200, out="results/benchmarks/
     split = {k: 1e3 * v / steps for k, v in sorted(st.timings.items())}
     result = {"cells": int(setup.topo.n_cells), "steps": steps, "ms_per_step": 1e3 * wall / steps,
               "split_ms_per_step": split, "machine": platform.machine(), "python": platform.python_version(),
+              "blas_threads": {k: os.environ.get(k, "") for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
               "note": "output = the diagnostics row (no file I/O); force_balance includes assembly and solve"}
     if profile:
         pr = cProfile.Profile()

@@ -148,7 +148,7 @@ class Numerics:
     output_every: int = 100
     checkpoint_every: int = 200
     rtol: float = 0.0
-    atol: float = 1e-8
+    atol: float = 0.0
     dt_max: float = 0.1
     output_dt: float = 0.0
     extrapolation: str = "auto"

@@ -182,7 +182,7 @@ def run(scene: str | None = None, params: Parameters | None = None, *, out=None,
         figures: bool = True, command: str | None = None, mesh=None, resume=None,
         overwrite: bool = False, link_latest=None, **overrides) -> Result:
     """Run `scene` (default paper-uniform) to t_end. `overrides`: any parameter by name (e.g.
-    t_end=1.0, rho_tot=16).
+    t_end=1.0, rho_tot=16; rtol=1e-4 for error-controlled steps, `fvcell.adaptive`).
 
     With `out` (a folder), writes series.csv (flushed every step), run.json, fields/ (VTU + .pvd),
     checkpoint.npz every `checkpoint_every` steps and at the end, and PNG figures. A folder that
@@ -349,7 +349,10 @@ def check_resume(folder, data, meta, *, scene=None, mesh=None, params=None, over
     parameter, cells (the mesh), scheme, dt (2-SBDF keeps the previous level at the run's step:
     continuing with another step would need a restart of the multistep history, which resume does
     not do, and the step numbering of the series, frames and checkpoint is the run's), and a t_end
-    before the end of the series already written (a resume never shortens the run)."""
+    before the end of the series already written (a resume never shortens the run). An adaptive
+    run's tolerances (rtol, atol, dt_max) and output_dt define its steps and are refused too; a
+    longer t_end moves the times it lands on (T/4, T/2, 3T/4), so the steps after such a resume
+    differ from those of a run started with that t_end (within the tolerance)."""
     overrides = dict(overrides or {})
     old = meta["params"]
     problems = []

@@ -295,7 +295,7 @@ class Stepper:
         if len(ms) < 4:
             return
         if t is None:
-            weights = (1.0, -3.0, 3.0)  # ℓ at equal steps for M₃, M₂, M₁
+            weights = (1.0, -3.0, 3.0)  # ℓ at equal steps, for Mₙ₋₃, Mₙ₋₂, Mₙ₋₁
         else:
             ts = [p[0] for p in ms]
             weights = tuple(np.prod([(ts[3] - ts[k]) / (ts[j] - ts[k]) for k in range(3) if k != j]) for j in range(3))

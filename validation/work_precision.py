@@ -65,6 +65,11 @@ LABEL = {"fvcell": "fvcell, sbdf2 (paper)", "fvcell-stiff": "fvcell, sbdf2-stiff
          "fvcell-adaptive": "fvcell, sbdf2-newton, --rtol", "fem": "P1-FEM reference, sbdf2"}
 RTOLS = (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)   # fvcell-adaptive's ladder (steps chosen by fvcell.adaptive)
 RTOL_FINE = (1e-3, 1e-4)                 # on meshes from FINE_FROM cells (unless --full)
+# paper-polarized's transient is a bistable front along x = 0 that the pointwise error control
+# resolves step by step: 10 896 steps to T = 0.5 at 500 cells and rtol 1e-6 (paper-uniform: 1 445
+# to T = 1), and more than 10 minutes for one run at 2 000 cells, rtol 1e-5 (stopped). The
+# default study runs the adaptive ladder on paper-uniform only (--full: both).
+ADAPTIVE_SCENES = ("paper-uniform",)
 SCENES = {"paper-uniform": 1.0, "paper-polarized": 0.5}   # scene -> window end T (window [0, T])
 CELLS = (500, 1000, 2000, 5000, 10000, 20000)
 DTS = (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
@@ -98,6 +103,8 @@ def cases(scenes=None, cells=CELLS, dts=DTS, *, full=False, methods=METHODS, rep
         T = windows.get(sc, 1.0)
         for m in methods:
             if m == "fvcell-adaptive":
+                if not full and sc not in ADAPTIVE_SCENES:
+                    continue
                 for c in cells:
                     for rt in sorted(rtols, reverse=True):
                         if not full and c >= FINE_FROM and rt not in RTOL_FINE:
