@@ -49,7 +49,7 @@ then rtol/2. The controller grows it by at most 2 a step.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -92,7 +92,6 @@ class Controller:
     in_a_row: int = 0
     dt_min_taken: float = math.inf
     dt_max_taken: float = 0.0
-    history: list = field(default_factory=list, repr=False)  # (t, τ) of the accepted steps (not saved)
 
     @classmethod
     def start(cls, numerics, model) -> "Controller":
@@ -154,7 +153,7 @@ class Controller:
                                 f"error {err:.3g} of the tolerance): no step meets rtol = {self.rtol:g}")
 
     def stats(self) -> dict:
-        d = {k: v for k, v in asdict(self).items() if k != "history"}
+        d = asdict(self)
         for k in ("dt_min_taken", "dt_max_taken"):
             d[k] = None if not math.isfinite(d[k]) or d[k] == 0 else d[k]
         return d
@@ -195,7 +194,6 @@ def advance(stepper, controller: Controller, stops) -> object:
         if err <= 1.0:
             level = stepper.accept(trial)
             controller.accept(err, trial.dt)
-            controller.history.append((level.t, trial.dt))
             return level
         stepper.reject()
         try:

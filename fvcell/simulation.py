@@ -311,8 +311,9 @@ def _run_loop(setup, out, resume, progress, figures, command, changed, data) -> 
             checkpoint.save(out, stepper, setup, control)
     wall = time.perf_counter() - t_start
     mem = observers[0]
-    res = Result(scene, p, mem.series(), stepper.level, setup.topo.triangles, snaps, dict(stepper.timings), wall, out,
-                 stepping(stepper, control, n0))
+    series = mem.series()
+    res = Result(scene, p, series, stepper.level, setup.topo.triangles, snaps, dict(stepper.timings), wall, out,
+                 stepping(stepper, control, n0, series["t"]))
     for o in observers:
         o.finish(res, error)
     if out is not None and figures:
@@ -325,14 +326,15 @@ def _run_loop(setup, out, resume, progress, figures, command, changed, data) -> 
     return res
 
 
-def stepping(stepper, control, n0) -> dict:
+def stepping(stepper, control, n0, t) -> dict:
     """What run.json says of the steps: how many this segment took, and for an adaptive run the
-    controller's counts (accepted, rejected for accuracy, failed and retried) and step sizes."""
+    controller's counts (accepted, rejected for accuracy, failed and retried) and the median and
+    mean step of the series' times `t`."""
     d = {"steps": int(stepper.level.n - n0), "adaptive": control is not None}
     if control is not None:
         d.update(control.stats())
-        taken = [dt for _, dt in control.history]
-        if taken:
+        if len(t) > 1:
+            taken = np.diff(t)
             d.update(dt_median=float(np.median(taken)), dt_mean=float(np.mean(taken)))
     return d
 
