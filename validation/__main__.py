@@ -39,6 +39,12 @@ def _stability():
     return stability
 
 
+def _claims():
+    from . import claims
+
+    return claims
+
+
 # name -> (one-line help, loader returning a module with add_arguments(parser) and main(args, argv))
 SUBCOMMANDS = {
     "compare": ("FV against FEM at matched settings: windowed curve differences, Markdown report, PNG",
@@ -49,6 +55,8 @@ SUBCOMMANDS = {
                        "(parallel runs through a concurrent.futures Executor)", _work_precision),
     "stability": ("largest stable tau by bisection for rho_tot 5/10/16 and each time scheme, beside the D7 "
                   "prediction", _stability),
+    "claims": ("the paper's claims as numbers, both methods: expansion against rho_tot, the shrink threshold (brentq), "
+               "contraction against eta1, the events after t = 2, the polarized speed", _claims),
 }
 
 
