@@ -127,6 +127,33 @@ MUTATIONS = [
     Mutation("mesh-ring-off-l", "fvcell/mesh.py",
              "rows = [(nb, 1.0, 0.0), (nl, l, np.pi / nl)]", "rows = [(nb, 1.0, 0.0), (nl, 0.99 * l, np.pi / nl)]",
              "the periphery ring of vertices at r = 0.99 l instead of l (mesh.disk_mesh)"),
+    # --- the claims study (issue 14): its root finder, run metrics and parameters -------------------
+    Mutation("claims-jump-factor", "validation/claims.py",
+             'kind = "jump" if abs(df) > jump_min and slope > 20 * scale else "smooth"',
+             'kind = "jump" if abs(df) > jump_min and slope > 0.2 * scale else "smooth"',
+             "smooth/jump verdict: bracket slope against 0.2 × the sweep's slope instead of 20 × (claims.classify)"),
+    Mutation("claims-bracket-widest", "validation/claims.py",
+             "            best = (x0, x1)\n", "            best = best or (xs[0], xs[-1])\n",
+             "final bracket: the first evaluated pair around the root instead of the narrowest (claims.bracket_root)"),
+    Mutation("claims-velocity-stencil", "validation/claims.py",
+             "vx = (3 * cx[-1] - 4 * cx[-2] + cx[-3]) / (2 * h)", "vx = (3 * cx[-1] - 4 * cx[-2] + cx[-3]) / h",
+             "centroid velocity: backward difference divided by h instead of 2h (claims.metrics)"),
+    Mutation("claims-peak-vertex", "validation/claims.py",
+             "s = 0.5 * (y0 - y2) / den if den < 0 else 0.0", "s = -0.5 * (y0 - y2) / den if den < 0 else 0.0",
+             "area peak: the parabola's vertex offset with the wrong sign (claims.metrics)"),
+    Mutation("claims-change-index", "validation/claims.py",
+             'out[f"change_{T:g}"] = float(r[i] - 1)', 'out[f"change_{T:g}"] = float(r[i - 1] - 1)',
+             "change(T) read one output time early (claims.metrics)"),
+    Mutation("claims-eta1-factor", "validation/claims.py",
+             'eta1=s["eta1"] * ETA1, load=s["load"])', 'eta1=s["eta1"] * ETA1 * 4, load=s["load"])',
+             "η1 factor applied to 4 × Table 2's value (claims.evaluate)"),
+    Mutation("claims-load-dropped", "validation/claims.py",
+             'eta1=s["eta1"] * ETA1, load=s["load"])', 'eta1=s["eta1"] * ETA1)',
+             "the sweep's load (D1) not passed to the run (claims.evaluate)"),
+    Mutation("claims-error-bar", "validation/claims_analysis.py",
+             'd["error_bar"] = float(sum(diffs) + plan.xtol) if full else math.nan',
+             'd["error_bar"] = float(0.1 * sum(diffs) + plan.xtol) if full else math.nan',
+             "threshold error bar: a tenth of the refinement differences (claims_analysis.threshold_table)"),
 ]
 
 # The fast subset, in the order it runs (-x: the first failure names the catching test). About
@@ -141,6 +168,7 @@ TESTS = [
     "tests/test_compare.py::test_fv_matches_fem_small",
     "tests/test_model.py::test_area_grows_for_10_more_for_16_and_shrinks_for_5",
     "tests/test_model.py::test_polarized_cell_moves_toward_actin_rich_side_while_growing",
+    "tests/test_claims.py",   # last: its small study takes a minute, and only the claims mutations get here
     "fvcell",   # doctests
 ]
 
