@@ -59,6 +59,8 @@ RATIO = (0.2, 2.0)   # bounds of τ_new/τ
 PI = (0.7, 0.4)      # Gustafsson's exponents, divided by ORDER
 FAIL_FACTOR = 0.25   # τ after a failed (not just inaccurate) step
 MAX_REJECTS = 12     # rejections in a row before the run stops
+DT_MIN = 1e-10       # a step below this (not landing on a stop) stops the run: nothing it resolves is physics here
+#                      (the fastest rates are ~1e3); seen when the cell collapses (η1 = 0.4: τ → 1e-16 near t = 3.03)
 ERR_FLOOR = 1e-10    # an estimate of exactly 0 (a stationary state) grows the step by RATIO[1]
 FLOOR = 1e-2         # values below this fraction of a field's largest count as that fraction
 GROWTH_STEP = 1.0    # τ g'ρcyt at most this where the kinetics grow
@@ -182,6 +184,10 @@ def advance(stepper, controller: Controller, stops) -> object:
     while True:
         dt, t_new = controller.next_step(lev.t, stops, limit)
         where = f" at step {lev.n + 1}, t = {lev.t + dt:.6g}"
+        if dt < DT_MIN and t_new is None:
+            raise StepFailure(f"step size {dt:.3g} below DT_MIN = {DT_MIN:g}{where} ({controller.failed} failed and "
+                              f"{controller.rejected} rejected steps so far): the controller cannot follow the "
+                              f"solution (a collapsing cell or mesh?)", lev)
         try:
             trial = stepper.attempt(dt, t_new)
         except StepFailure as err:

@@ -221,6 +221,20 @@ def test_controller_gives_up_with_a_clear_message():
             c.reject(100.0, c.dt_next, where=" at step 7, t = 0.1")
 
 
+def test_a_collapsing_cell_stops_with_the_step_size_message(tmp_path):
+    """η1 = 0.4 (20 × Table 2): the contracting cell collapses near t ≈ 2.8 (200 cells; 3.03 at 1k, where
+    the FEM reference inverts triangles at the same time). The steps shrink towards zero; the run must
+    stop at DT_MIN with the step and time, not divide by equal times in the period-2 check, and keep
+    the series written so far."""
+    from fvcell.simulation import RunError
+
+    with pytest.raises(RunError, match=r"step size .* below DT_MIN = 1e-10 at step \d+, t = 2\.\d+") as err:
+        run("paper-uniform", cells=200, t_end=4.0, rtol=1e-3, scheme="sbdf2-newton", eta1=0.4, figures=False,
+            out=tmp_path / "run")
+    rows = (tmp_path / "run" / "series.csv").read_text().splitlines()
+    assert len(rows) > 100 and float(rows[-1].split(",")[0]) > 2.5, err.value
+
+
 def test_bad_tolerances_are_refused_naming_the_parameter():
     with pytest.raises(ValueError, match=r"'rtol' = 0.5 is out of range: allowed rtol = 0 \(fixed step dt\) or 1e-10"):
         Numerics(rtol=0.5)

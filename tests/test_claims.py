@@ -71,6 +71,14 @@ def test_metrics_of_a_known_series():
     assert m["velocity"] == pytest.approx(math.hypot(0.02, 0.08), rel=1e-9)
 
 
+def test_peak_followed_by_regrowth_is_still_the_peak():
+    # the 1k-cell fvcell run at ρtot = 10: a peak near 3.52, a shallow dip, growth again past it by T = 4
+    t = cl.GRID * np.arange(401)
+    area = 1 + 0.028 * t - 0.03 * np.maximum(t - 3.52, 0) + 0.06 * np.maximum(t - 3.7, 0) ** 2
+    m = cl.metrics(t, area, np.ones_like(t), 0 * t, 0 * t, (4.0,))
+    assert m["t_peak"] == pytest.approx(3.52, abs=cl.GRID) and m["after_peak"] > 0
+
+
 def test_monotone_area_has_no_peak():
     t = cl.GRID * np.arange(401)
     m = cl.metrics(t, np.pi * (1 - 0.02 * t), np.full_like(t, 0.1), 0 * t, 0 * t, (4.0,))

@@ -41,7 +41,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from .execution import command_line, default_executor, load_string, numpy_preloaded, single_thread
@@ -85,15 +85,19 @@ class Plan:
     xtol: float                 # brentq's tolerance in ρtot (threshold)
     boundary_xtol: float
     loads: tuple = LOADS
+    polar_event_cells: tuple = ()   # paper-polarized at ρtot = 10 on these meshes (its switch), fvcell at the
+    #   fixed step base.dt: with --rtol its first step (τ0 ≈ 3e-5) fails the ρ ≥ −1e-8 check on ≥ 2k cells
+    #   (the non-orthogonal diffusion undershoots the jump of ρa(0) at x = 0 by O(τ)), and τ/4 retries cannot help
 
 
 FULL = Plan(t_end=4.0, t_checks=(1.0, 2.0, 4.0), rho_sweep=tuple(float(r) for r in range(3, 19)),
             eta1_factors=(0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0), boundary_factors=(0.25, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0),
             boundary_scan=(3.0, 8.0, 13.0, 18.0), event_cells=(1000, 2000, 5000, 10000),
-            polar_rho=(6.0, 10.0, 14.0, 18.0), polar_eta1=(0.5, 1.0, 2.0, 5.0),
+            polar_rho=(6.0, 8.0, 10.0, 12.0, 14.0, 18.0), polar_eta1=(0.5, 1.0, 2.0, 5.0),
             base=Res(1000, 1e-3, 1e-3), refined=(Res(2000, 1e-3, 1e-3, "mesh-refined"),
                                                  Res(1000, 1e-4, 5e-4, "step-refined")),
-            boundary=Res(500, 1e-3, 1e-3, "coarse"), event_rtol=1e-4, xtol=0.005, boundary_xtol=0.03)
+            boundary=Res(500, 1e-3, 1e-3, "coarse"), event_rtol=1e-4, xtol=0.005, boundary_xtol=0.03,
+            polar_event_cells=(1000, 2000, 5000))
 
 QUICK = Plan(t_end=0.5, t_checks=(0.5,), rho_sweep=(6.0, 12.0), eta1_factors=(1.0,), boundary_factors=(2.0,),
              boundary_scan=(6.0, 18.0), event_cells=(), polar_rho=(), polar_eta1=(),
@@ -104,24 +108,59 @@ QUICK = Plan(t_end=0.5, t_checks=(0.5,), rho_sweep=(6.0, 12.0), eta1_factors=(1.
 # --- one run ----------------------------------------------------------------------------------
 
 def spec(method, res: Res, *, rho_tot=10.0, eta1=1.0, load="total-stress", scene=UNIFORM, t_end=4.0, rtol=None):
-    """A run's description (plain dict, JSON-able). eta1 is the factor of Table 2's value."""
+    """A run's description (plain dict, JSON-able). eta1 is the factor of Table 2's value. fvcell's
+    `step` is its rtol, or with res.rtol = 0 the fixed step res.dt (then `fixed` is set)."""
     step = res.step(method) if rtol is None or method != "fvcell" else rtol
-    return dict(method=method, scene=scene, load=load, rho_tot=float(rho_tot), eta1=float(eta1), cells=int(res.cells),
-                step=float(step), t_end=float(t_end))
+    s = dict(method=method, scene=scene, load=load, rho_tot=float(rho_tot), eta1=float(eta1), cells=int(res.cells),
+             step=float(step), t_end=float(t_end))
+    if method == "fvcell" and step == 0.0:
+        s.update(step=float(res.dt), fixed=True)
+    return s
 
 
 def key(s) -> str:
     return (f"{s['method']}|{s['scene']}|{s['load']}|rho{s['rho_tot']:.6g}|eta{s['eta1']:.6g}|c{s['cells']}|"
-            f"s{s['step']:.6g}|T{s['t_end']:.6g}")
+            f"s{s['step']:.6g}|T{s['t_end']:.6g}" + ("|fixed" if s.get("fixed") else ""))
+
+
+PROMINENCE = 1e-4     # an area peak: the area falls by at least this (relative to A(0)) before rising above it again
+
+
+def first_peak(r, start=0, prominence=PROMINENCE):
+    """Index of the first interior local maximum of the sequence r at an index > `start` from which r
+    falls by at least `prominence` before it rises above that maximum again (or ends); None if none.
+
+    >>> first_peak([1.0, 1.2, 1.1, 1.3, 1.25])            # 1.2 falls to 1.1 before 1.3 passes it
+    1
+    >>> first_peak([1.0, 1.2, 1.1, 1.3, 1.25], prominence=0.08)   # 1.3 falls by only 0.05
+    1
+    >>> first_peak([1.0, 1.2, 1.1, 1.3, 1.25], prominence=0.15) is None
+    True
+    >>> first_peak([1.0, 1.2, 1.1, 1.3, 1.25], start=1)   # only maxima after index 1
+    3
+    """
+    import numpy as np
+
+    r = np.asarray(r, float)
+    d = np.diff(r)
+    for i in np.nonzero((d[:-1] > 0) & (d[1:] <= 0))[0] + 1:
+        if i <= start:
+            continue
+        above = np.nonzero(r[i + 1:] > r[i])[0]
+        stop = i + 1 + (int(above[0]) if above.size else len(r) - i - 1)
+        if r[i] - r[i + 1:stop].min() >= prominence:
+            return int(i)
+    return None
 
 
 def metrics(t, area, actin, cx, cy, t_checks):
     """Derived numbers of one run's series sampled on the GRID times: change(T) = A(T)/A(0) − 1 for each
-    T in t_checks (≤ the run's end), the area peak (time and A/A0, quadratic through the three grid
-    points around the largest interior maximum after EARLY that the area falls from by > 1e-4;
-    NaN if the area still grows at the end), the actin switch (time of the most negative d∫ρa/dt
-    after EARLY, and the relative drop of ∫ρa over the run after it; NaN if ∫ρa never falls faster
-    than 1 % per unit time), the centroid velocity at the end (second-order backward difference)."""
+    T in t_checks (≤ the run's end); the area peak: `first_peak` after EARLY (time and A/A0 from the
+    parabola through the three grid points around it; NaN if none) and `after_peak` = A(end)/A_peak − 1
+    (positive when the area grows again after it); the actin switch (time of the most negative
+    d∫ρa/dt after EARLY, on the grid, and the relative drop of ∫ρa from 0.2 before it to the end; NaN
+    if ∫ρa never falls faster than 1 % per unit time); the centroid velocity at the end (second-order
+    backward difference)."""
     import numpy as np
 
     t, a, m = (np.asarray(v, float) for v in (t, area, actin))
@@ -131,15 +170,16 @@ def metrics(t, area, actin, cx, cy, t_checks):
         i = int(np.searchsorted(t, T - 1e-9))
         out[f"change_{T:g}"] = float(r[i] - 1) if i < len(t) and abs(t[i] - T) < 1e-9 else math.nan
     late = np.nonzero(t > EARLY)[0]
-    out.update(t_peak=math.nan, area_peak=math.nan, t_switch=math.nan, switch_drop=math.nan)
+    out.update(t_peak=math.nan, area_peak=math.nan, after_peak=math.nan, t_switch=math.nan, switch_drop=math.nan)
     if late.size > 3:
-        i = int(late[np.argmax(r[late])])
-        if late[0] < i < len(t) - 1 and r[i] - r[-1] > 1e-4:
+        i = first_peak(r, start=int(late[0]))
+        if i is not None:
             y0, y1, y2 = r[i - 1], r[i], r[i + 1]
             h = t[i + 1] - t[i]
             den = y0 - 2 * y1 + y2
             s = 0.5 * (y0 - y2) / den if den < 0 else 0.0
-            out.update(t_peak=float(t[i] + s * h), area_peak=float(y1 - 0.25 * (y0 - y2) * s))
+            out.update(t_peak=float(t[i] + s * h), area_peak=float(y1 - 0.25 * (y0 - y2) * s),
+                       after_peak=float(r[-1] / y1 - 1))
         dm = np.gradient(m, t) / m[0]
         j = int(late[np.argmin(dm[late])])
         if dm[j] < -1e-2 and 0 < j < len(t) - 1:
@@ -178,7 +218,8 @@ def evaluate(s: dict, t_checks=None) -> dict:
         else:
             import fvcell
 
-            r = fvcell.run(s["scene"], figures=False, scheme="sbdf2-newton", rtol=s["step"], output_dt=GRID, **over)
+            step = dict(dt=s["step"]) if s.get("fixed") else dict(rtol=s["step"], output_dt=GRID)
+            r = fvcell.run(s["scene"], figures=False, scheme="sbdf2-newton", **step, **over)
             ser, out["cells_actual"], out["steps"] = r.series, len(r.triangles), r.stepping["steps"]
     except Exception as err:     # fvcell.RunError / StepFailure, FEM RuntimeError, a solver's error: one bad run
         out.update(status="failed", message=f"{type(err).__name__}: " + str(err).replace("\n", " "),
@@ -197,7 +238,22 @@ def evaluate(s: dict, t_checks=None) -> dict:
     stride = round(0.05 / GRID)
     out["curve_t"] = [round(float(v), 6) for v in grid[::stride]]
     out["curve_area"] = [float(v) for v in (col["area"] / col["area"][0])[::stride]]
+    # the series on the whole grid, so that `refresh` can derive the metrics again without a run
+    out["grid"] = {k: [float(v) for v in col[k]] for k in ("area", "actin_mass", "centroid_x", "centroid_y")}
     return out
+
+
+def refresh(e: dict, t_checks) -> dict:
+    """An evaluation with its `metrics` derived again from its stored grid series (unchanged if it has
+    none: cache entries written before the series were stored)."""
+    g = e.get("grid")
+    if e.get("status") != "ok" or not g:
+        return e
+    import numpy as np
+
+    t = GRID * np.arange(len(g["area"]))
+    return dict(e, **metrics(t, g["area"], g["actin_mass"], g["centroid_x"], g["centroid_y"],
+                             [T for T in t_checks if T <= e["t_end"] + 1e-9]))
 
 
 # --- roots --------------------------------------------------------------------------------------
@@ -326,6 +382,9 @@ def _points(plan: Plan):
             pts.append(("polarized", spec(m, plan.base, rho_tot=rho, scene=POLARIZED, t_end=plan.t_end)))
         for fct in plan.polar_eta1:
             pts.append(("polarized", spec(m, plan.base, eta1=fct, scene=POLARIZED, t_end=plan.t_end)))
+        for c in plan.polar_event_cells:   # fvcell at fixed steps: see POLAR_FIXED
+            pts.append(("polar-events", spec(m, replace(plan.base, cells=c, rtol=0.0), scene=POLARIZED,
+                                             t_end=plan.t_end)))
     return pts
 
 
@@ -386,7 +445,7 @@ def study(plan: Plan = FULL, *, executor=None, cache_path=None, progress=_print,
     if cache_path and Path(cache_path).exists():
         for line in Path(cache_path).read_text().splitlines():
             if line.strip():
-                e = json.loads(line)
+                e = refresh(json.loads(line), plan.t_checks)
                 cache[e["key"]] = e
     cf = None
     if cache_path and not report_only:
@@ -501,7 +560,8 @@ def add_arguments(p):
 
 def main(args, argv=None) -> int:
     plan = QUICK if args.quick else FULL
-    cmd = command_line("claims", argv)
+    # the command that regenerates the study (with a warm cache it only rebuilds the report)
+    cmd = command_line("claims", [a for a in (argv or []) if a != "--report-only"])
     cache = args.cache or ("results/claims/evaluations-quick.jsonl" if args.quick else "results/claims/evaluations.jsonl")
     out = Path(args.out or ("results/claims-quick" if args.quick else "docs/claims"))
     load = args.load_note or load_string()

@@ -242,9 +242,12 @@ def report(res, out, cmd, load=""):
     L = ["# The paper's claims as numbers: fvcell and the FEM reference", "",
          f"Regenerate: `{cmd}` (cached runs in the JSON-lines cache are reused; delete it for a fresh study).", "",
          f"- {n_runs} runs, {cpu:.0f} s of run time in all (one BLAS thread each). " + (
-             "Made by " + "; ".join(f"{s['date']}: {s['new_runs']} new runs in {s['wall']:.0f} s of wall time with "
-                                    f"{s['workers']} worker processes ({s['load']})" for s in res.get("sessions", []))
-             + "." if res.get("sessions") else f"This invocation: {res['wall']:.0f} s. {load}"),
+             "Made by " + "; ".join(f"ended {s['date']}: {s['new_runs']} new runs in {s['wall']:.0f} s of wall time with "
+                                    f"{s['workers']} worker processes ({s['load']}" + (f"; {s['note']}" if s.get("note")
+                                                                                       else "") + ")"
+                                    for s in res.get("sessions", []))
+             + f"; {sum(s['wall'] for s in res['sessions']):.0f} s in all." if res.get("sessions")
+             else f"This invocation: {res['wall']:.0f} s. {load}"),
          f"- fvcell: `sbdf2-newton` with error-controlled steps; FEM: P1 evolving FEM, the paper's 2-SBDF at a "
          f"fixed dt. Base resolution: {plan.base.cells} cells, fvcell rtol {plan.base.rtol:g}, FEM dt {plan.base.dt:g}. "
          f"Refined: " + "; ".join(f"{r.label} {r.cells} cells, rtol {r.rtol:g}, dt {r.dt:g}" for r in plan.refined) + ".",
@@ -305,7 +308,10 @@ def report(res, out, cmd, load=""):
         vals = []
         for m in METHODS:
             e = _ok(res["evaluations"], "eta1", method=m, eta1=float(fct))
-            vals.append(f"{100 * e[0][f'change_{T:g}']:+.2f} %" if e else "–")
+            bad = [x for x in res["evaluations"] if "eta1" in x["purposes"] and x["method"] == m
+                   and abs(x["eta1"] - fct) < 1e-12 and x["status"] != "ok"]
+            vals.append(f"{100 * e[0][f'change_{T:g}']:+.2f} %" if e else
+                        (f"failed: {bad[0]['message'][:110]}" if bad else "–"))
         L.append(f"| {ETA1 * fct:g} (× {fct:g}) | " + " | ".join(vals) + " |")
     L += ["", f"Boundary change({T:g}) = 0 in the (ρtot, η1) plane on the coarse resolution ({plan.boundary.cells} "
           f"cells, rtol {plan.boundary.rtol:g}, dt {plan.boundary.dt:g}), root along ρtot (xtol {plan.boundary_xtol:g}) "
@@ -335,28 +341,50 @@ def report(res, out, cmd, load=""):
           ""]
     if ev:
         L += [f"![events]({paths['events'].name})", "",
-              "| method | cells | peak time | A_peak/A(0) | switch time | ∫ρa drop after switch | change(4) | wall [s] |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| method | cells | peak time | A_peak/A(0) | A(4)/A_peak − 1 | switch time (grid 0.01) | ∫ρa drop after switch "
+              "| change(4) | \\|c(4)\\| | steps | wall [s] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
         for (m, c), e in sorted(ev.items()):
             L.append(f"| {m} | {e['cells_actual']} | {_f(e['t_peak'])} | {_f(e['area_peak'], '{:.5f}')} | "
-                     f"{_f(e['t_switch'], '{:.3f}')} | {_f(e['switch_drop'], '{:.3f}')} | {_f(100 * e['change_4'], '{:+.2f} %')} | "
-                     f"{e['wall']:.0f} |")
+                     f"{_f(e.get('after_peak', math.nan), '{:+.5f}')} | {_f(e['t_switch'], '{:.2f}')} | "
+                     f"{_f(e['switch_drop'], '{:.3f}')} | {_f(100 * e['change_4'], '{:+.2f} %')} | "
+                     f"{math.hypot(e['centroid_x'], e['centroid_y']):.1e} | {e['steps']} | {e['wall']:.0f} |")
         L += [""] + _event_convergence(ev)
-    rows = {m: sorted(_ok(res["evaluations"], "sweep", method=m, load="total-stress"), key=lambda e: e["rho_tot"])
-            for m in METHODS}
+    rows = {(m, ld): sorted(_ok(res["evaluations"], "sweep", method=m, load=ld), key=lambda e: e["rho_tot"])
+            for m in METHODS for ld in plan.loads}
     L += ["", f"Events over the sweep (base resolution): ![events over the sweep]({paths['speed'].name})", "",
           "Peak and switch as in the table above; |c(T)|: the centroid's distance from the origin at T (a loss of "
-          "the disk's symmetry moves it; the initial perturbation alone gives ~1e-4).", "",
-          "| ρtot | " + " | ".join(f"{m} peak t | {m} switch t | {m} \\|c(T)\\|" for m in METHODS) + " |",
-          "|---" * (3 * len(METHODS) + 1) + "|"]
+          "the disk's symmetry moves it; the initial perturbation alone gives ~1e-5). paper-weak-form: its switch "
+          "time (the interior's collapse to the low state, D5).", "",
+          "| ρtot | " + " | ".join(f"{m} peak t | {m} switch t | {m} \\|c(T)\\|" for m in METHODS)
+          + "".join(f" | {m} weak-form switch t" for m in METHODS if (m, "paper-weak-form") in rows) + " |",
+          "|---" * (4 * len(METHODS) + 1) + "|"]
     for rho in plan.rho_sweep:
         cells = []
         for m in METHODS:
-            e = [r for r in rows[m] if r["rho_tot"] == rho]
-            cells += [_f(e[0]["t_peak"], "{:.3f}") if e else "–", _f(e[0]["t_switch"], "{:.3f}") if e else "–",
+            e = [r for r in rows[(m, "total-stress")] if r["rho_tot"] == rho]
+            cells += [_f(e[0]["t_peak"], "{:.3f}") if e else "–", _f(e[0]["t_switch"], "{:.2f}") if e else "–",
                       _f(math.hypot(e[0]["centroid_x"], e[0]["centroid_y"]), "{:.1e}") if e else "–"]
+        for m in METHODS:
+            if (m, "paper-weak-form") in rows:
+                e = [r for r in rows[(m, "paper-weak-form")] if r["rho_tot"] == rho]
+                cells.append(_f(e[0]["t_switch"], "{:.2f}") if e else "–")
         L.append(f"| {rho:g} | " + " | ".join(cells) + " |")
     L += [""]
+    pev = sorted(_ok(res["evaluations"], "polar-events"), key=lambda e: (e["method"], e["cells"]))
+    pfail = [e for e in res["evaluations"] if e["scene"] == "paper-polarized" and e["status"] != "ok"]
+    pev = list({e["key"]: e for e in pev + _ok(res["evaluations"], "polarized", rho_tot=10.0, eta1=1.0)}.values())
+    if pev:
+        L += ["paper-polarized, ρtot = 10: the actin switch and the speed against the mesh (fvcell at the fixed step "
+              f"τ = {plan.base.dt:g}, sbdf2-newton, and with rtol {plan.base.rtol:g} at {plan.base.cells} cells).", "",
+              "| method | cells | steps | switch time (grid 0.01) | ∫ρa drop after switch | β_x(4) | change(4) | wall [s] |",
+              "|---|---|---|---|---|---|---|---|"]
+        for e in sorted(pev, key=lambda e: (e["method"], e["cells"], bool(e.get("fixed")))):
+            how = f"τ {e['step']:g}" if e["method"] == "fem" or e.get("fixed") else f"rtol {e['step']:g}"
+            L.append(f"| {e['method']} | {e['cells_actual']} | {how}: {e['steps']} | {_f(e['t_switch'], '{:.2f}')} | "
+                     f"{_f(e['switch_drop'], '{:.3f}')} | {e['velocity_x']:.5f} | {100 * e['change_4']:+.2f} % | "
+                     f"{e['wall']:.0f} |")
+        L += [""] + [f"- failed: `{e['key']}`: {e['message']}" for e in pfail] + [""]
 
     L += ["## 5. The polarized cell's speed", "",
           f"Centroid velocity β_x at T = {T:g} of paper-polarized (base resolution; second-order backward difference "
