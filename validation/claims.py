@@ -302,12 +302,13 @@ def classify(found, scale, jump_min=1e-3):
 
 
 def root_task(task: dict) -> dict:
-    """Worker: the zeros of change(T) along ρtot (task['axis'] == 'rho') for each T of task['targets'],
+    """Worker: the zeros of change(T) along ρtot for each T of task['targets'],
     at one method, load, η1 and resolution. task['bracket'] is where to look first (widened by 1 in
     ρtot per side, up to task['range'], until the signs differ); task['scan'] (optional) is a list of
     ρtot values evaluated in order until a sign change is seen (then the bracket is the first pair).
-    task['known'] is a dict key -> evaluation (the cache) reused instead of running. Returns the
-    roots and every evaluation made (new ones flagged)."""
+    task['known'] is a dict key -> evaluation (the cache) reused instead of running; with
+    task['offline'] a missing one raises LookupError instead. Returns the task with 'roots'
+    (T -> result) and 'new' (the evaluations it ran)."""
     known = dict(task.get("known", {}))
     new = []
     res = Res(**task["res"])
@@ -316,9 +317,9 @@ def root_task(task: dict) -> dict:
     def run_at(rho, T):
         # any evaluation at this point reaching T will do (a T = 4 run also gives change(1), change(2))
         for tt in sorted({T, task["t_run"]}):
-            for s in (spec(task["method"], res, rho_tot=rho, eta1=task["eta1"], load=task["load"], t_end=tt),):
-                if key(s) in known and known[key(s)]["status"] == "ok":
-                    return known[key(s)]
+            k = key(spec(task["method"], res, rho_tot=rho, eta1=task["eta1"], load=task["load"], t_end=tt))
+            if k in known and known[k]["status"] == "ok":
+                return known[k]
         s = spec(task["method"], res, rho_tot=rho, eta1=task["eta1"], load=task["load"], t_end=T)
         if task.get("offline"):
             raise LookupError(f"{key(s)} is not in the cache")
@@ -419,7 +420,7 @@ def _root_tasks_threshold(plan, method, sweep):
             continue
         i = int(ch[0])
         for res in (plan.base,) + tuple(plan.refined):
-            tasks.append(dict(kind="threshold", axis="rho", method=method, load="total-stress", eta1=1.0,
+            tasks.append(dict(kind="threshold", method=method, load="total-stress", eta1=1.0,
                               res=asdict(res), targets=[T], t_run=plan.t_end, t_checks=list(plan.t_checks),
                               bracket=[float(x[i]), float(x[i + 1])], range=[plan.rho_sweep[0], plan.rho_sweep[-1]],
                               xtol=plan.xtol))
@@ -427,7 +428,7 @@ def _root_tasks_threshold(plan, method, sweep):
 
 
 def _root_tasks_boundary(plan):
-    return [dict(kind="boundary", axis="rho", method=m, load="total-stress", eta1=float(fct), res=asdict(plan.boundary),
+    return [dict(kind="boundary", method=m, load="total-stress", eta1=float(fct), res=asdict(plan.boundary),
                  targets=[plan.t_end], t_run=plan.t_end, t_checks=list(plan.t_checks), scan=list(plan.boundary_scan),
                  range=[plan.boundary_scan[0], plan.boundary_scan[-1]], xtol=plan.boundary_xtol)
             for m in METHODS for fct in plan.boundary_factors]
