@@ -383,7 +383,7 @@ def _points(plan: Plan):
             pts.append(("polarized", spec(m, plan.base, rho_tot=rho, scene=POLARIZED, t_end=plan.t_end)))
         for fct in plan.polar_eta1:
             pts.append(("polarized", spec(m, plan.base, eta1=fct, scene=POLARIZED, t_end=plan.t_end)))
-        for c in plan.polar_event_cells:   # fvcell at fixed steps: see POLAR_FIXED
+        for c in plan.polar_event_cells:   # fvcell at fixed steps: see Plan.polar_event_cells
             pts.append(("polar-events", spec(m, replace(plan.base, cells=c, rtol=0.0), scene=POLARIZED,
                                              t_end=plan.t_end)))
     return pts

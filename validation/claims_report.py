@@ -336,8 +336,10 @@ def report(res, out, cmd, load=""):
 
     L += ["## 4. Events after t = 2", "",
           "At ρtot = 10 the area of paper-uniform peaks and then falls when the periphery's actin switches to the low "
-          "state. Peak: the largest interior maximum of A(t) after t = 0.1 (quadratic through the grid points, grid "
-          f"{GRID:g}); switch: the time of the fastest fall of ∫ρa. fvcell rtol {plan.event_rtol:g}, FEM dt {plan.base.dt:g}.",
+          "state. Peak: the first maximum of A(t) after t = 0.1 from which the area falls by at least 1e-4 A(0) before "
+          "rising past it (`claims.first_peak`; time and height from the parabola through the three grid points, grid "
+          f"{GRID:g}); A(4)/A_peak − 1 > 0 means the area grew again after it. Switch: the time of the fastest fall of "
+          f"∫ρa, on the grid. fvcell rtol {plan.event_rtol:g}, FEM dt {plan.base.dt:g}.",
           ""]
     if ev:
         L += [f"![events]({paths['events'].name})", "",
@@ -438,7 +440,9 @@ def _jsonable(res):
             return asdict(v)
         return v
 
-    keep = {k: res[k] for k in ("expansion", "thresholds", "boundary", "wall", "workers")}
+    keep = {k: res[k] for k in ("expansion", "thresholds", "boundary")}
+    keep["sessions"] = res.get("sessions", [])       # the invocations that ran the study (wall, workers, load)
+    keep["study_wall"] = sum(s["wall"] for s in keep["sessions"]) if keep["sessions"] else res["wall"]
     keep["plan"] = res["plan"]
     keep["events"] = {k: {x: e[x] for x in ("cells_actual", "t_peak", "area_peak", "t_switch", "change_4", "wall")
                           if x in e} for k, e in res["events"].items()}
