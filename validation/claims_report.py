@@ -38,6 +38,17 @@ STYLE = {"fvcell": dict(color="C0", marker="o"), "fem": dict(color="C3", marker=
 LABEL = {"fvcell": "fvcell (FV, sbdf2-newton, rtol)", "fem": "FEM reference (P1, sbdf2, fixed dt)"}
 
 
+def _save(fig, path, foot, bottom):
+    """Write `fig` to `path` with the regenerating command `foot` along its lower edge; returns path."""
+    import matplotlib.pyplot as plt
+
+    fig.text(0.01, 0.005, foot, fontsize=7)
+    fig.tight_layout(rect=(0, bottom, 1, 1))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def figures(res, out: Path, cmd):
     import matplotlib
 
@@ -71,11 +82,7 @@ def figures(res, out: Path, cmd):
     for a in axs:
         a.grid(alpha=0.3)
     axs[0].legend(fontsize=7)
-    fig.text(0.01, 0.005, foot, fontsize=7)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
-    paths["expansion"] = out / "expansion.png"
-    fig.savefig(paths["expansion"], dpi=110)
-    plt.close(fig)
+    paths["expansion"] = _save(fig, out / "expansion.png", foot, bottom=0.03)
 
     # threshold: every evaluation of the searches near the zero, per method and resolution
     fig, axs = plt.subplots(1, len(plan.t_checks), figsize=(5 * len(plan.t_checks), 4), squeeze=False)
@@ -101,11 +108,7 @@ def figures(res, out: Path, cmd):
         a.set(xlabel="ρtot", ylabel=f"A({T:g})/A(0) − 1", title=f"shrink threshold, T = {T:g}")
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
-    fig.text(0.01, 0.005, foot, fontsize=7)
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
-    paths["threshold"] = out / "threshold.png"
-    fig.savefig(paths["threshold"], dpi=110)
-    plt.close(fig)
+    paths["threshold"] = _save(fig, out / "threshold.png", foot, bottom=0.04)
 
     # η1: the sweep at ρtot = 10 and the grow/shrink boundary
     fig, axs = plt.subplots(1, 2, figsize=(11, 4.4))
@@ -128,11 +131,7 @@ def figures(res, out: Path, cmd):
     for a in axs:
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=7)
-    fig.text(0.01, 0.005, foot, fontsize=7)
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
-    paths["eta1"] = out / "eta1.png"
-    fig.savefig(paths["eta1"], dpi=110)
-    plt.close(fig)
+    paths["eta1"] = _save(fig, out / "eta1.png", foot, bottom=0.04)
 
     # events: area curves at ρtot = 10 per mesh; peak time against the cell count
     ev = res["events"]
@@ -155,11 +154,7 @@ def figures(res, out: Path, cmd):
         for a in axs:
             a.grid(alpha=0.3, which="both")
             a.legend(fontsize=7)
-        fig.text(0.01, 0.005, foot, fontsize=7)
-        fig.tight_layout(rect=(0, 0.04, 1, 1))
-        paths["events"] = out / "events.png"
-        fig.savefig(paths["events"], dpi=110)
-        plt.close(fig)
+        paths["events"] = _save(fig, out / "events.png", foot, bottom=0.04)
 
     # events over the sweep, and the polarized cell's speed
     fig, axs = plt.subplots(1, 3, figsize=(15, 4.2))
@@ -187,11 +182,7 @@ def figures(res, out: Path, cmd):
     for a in axs:
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=7)
-    fig.text(0.01, 0.005, foot, fontsize=7)
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
-    paths["speed"] = out / "events-and-speed.png"
-    fig.savefig(paths["speed"], dpi=110)
-    plt.close(fig)
+    paths["speed"] = _save(fig, out / "events-and-speed.png", foot, bottom=0.04)
     return paths
 
 
