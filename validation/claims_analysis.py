@@ -11,9 +11,9 @@ LIN_TOL = 5e-3      # "linear" over a range: a straight-line fit's residuals sta
 
 
 def _ok(evals, purpose, **match):
-    out = [e for e in evals if purpose in e["purposes"] and e["status"] == "ok"
-           and all((abs(e[k] - v) < 1e-12 if isinstance(v, float) else e[k] == v) for k, v in match.items())]
-    return out
+    """The finished runs made for `purpose` whose fields equal `match` (floats to 1e-12)."""
+    return [e for e in evals if purpose in e["purposes"] and e["status"] == "ok"
+            and all((abs(e[k] - v) < 1e-12 if isinstance(v, float) else e[k] == v) for k, v in match.items())]
 
 
 def linear_fit(x, y):
@@ -114,14 +114,10 @@ def boundary_table(roots):
 
 
 def event_table(evals, plan):
-    """(method, target cells) -> the ρtot = 10 run's area peak and actin switch, with the observed order
-    of the peak time from three successive meshes (p = log2(|Δ₁|/|Δ₂|) per doubling of the mesh size
-    h ~ N^−1/2: successive meshes are ×2, ×2.5, ×2 in N) and the first mesh from which both methods'
-    peak times agree within 1 %."""
-    rows = {}
-    for e in _ok(evals, "events"):
-        rows[(e["method"], e["cells"])] = e
-    return rows
+    """(method, target cells) -> the ρtot = 10 event run (its area peak and actin switch are in the
+    run's metrics; `claims_report` adds the observed order of the peak time, `_order`, and the first
+    mesh from which the methods agree within 1 %)."""
+    return {(e["method"], e["cells"]): e for e in _ok(evals, "events")}
 
 
 def _order(ns, ys):
