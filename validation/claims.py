@@ -453,7 +453,7 @@ def study(plan: Plan = FULL, *, executor=None, cache_path=None, progress=_print,
         Path(cache_path).parent.mkdir(parents=True, exist_ok=True)
         cf = open(cache_path, "a")
 
-    def store(e, purpose=None):
+    def store(e):
         if e["key"] not in cache:
             cache[e["key"]] = e
             if cf:
@@ -461,6 +461,7 @@ def study(plan: Plan = FULL, *, executor=None, cache_path=None, progress=_print,
                 cf.flush()
 
     t0 = time.perf_counter()
+    load_at_start = load_string()
     n_cached = len(cache)
     points = _points(plan)
     purposes = {}
@@ -535,7 +536,7 @@ def study(plan: Plan = FULL, *, executor=None, cache_path=None, progress=_print,
     wall = time.perf_counter() - t0
     sessions = _sessions(cache_path)
     if cache_path and not report_only:     # what this invocation cost, beside the cache
-        sessions.append(dict(wall=wall, workers=workers, new_runs=len(cache) - n_cached, load=load_string(),
+        sessions.append(dict(wall=wall, workers=workers, new_runs=len(cache) - n_cached, load=load_at_start,
                              date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())))
         Path(str(cache_path) + ".sessions.json").write_text(json.dumps(sessions, indent=1))
     return dict(evaluations=evals, roots=roots, wall=wall, workers=workers, plan=plan, sessions=sessions)
@@ -569,8 +570,6 @@ def main(args, argv=None) -> int:
     ex = None if args.report_only else default_executor(args.workers)
     try:
         res = study(plan, executor=ex, cache_path=cache, report_only=args.report_only)
-        if ex is not None:
-            res["workers"] = ex._max_workers
     finally:
         if ex is not None:
             ex.shutdown()
