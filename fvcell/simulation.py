@@ -170,12 +170,14 @@ def _at(t, times) -> bool:
 
 
 def _reset_solvers(stepper):
-    """Drop what the force-balance solver keeps across steps (its factor), so that the steps after a
-    checkpoint are the same whether the run goes on or is resumed from it."""
+    """Drop what the solvers keep across steps (the force balance's factor and warm start, the actin
+    solver's last rank-one solve), so that the steps after a checkpoint are the same whether the run
+    goes on or is resumed from it."""
     balance = getattr(stepper.flow, "balance", None)
-    reset = getattr(getattr(balance, "solver", None), "reset", None)
-    if reset is not None:
-        reset()
+    for solver in (getattr(balance, "solver", None), stepper.transport):
+        reset = getattr(solver, "reset", None)
+        if reset is not None:
+            reset()
 
 
 def run(scene: str | None = None, params: Parameters | None = None, *, out=None, progress: bool = False,

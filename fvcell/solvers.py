@@ -1,10 +1,11 @@
 """FiPy `Solver`s for fvcell's two kinds of system; any FiPy solver can stand in for comparison.
 
 - `JacobiBiCGSTAB`: transport, (c0 V/τ − K + …) ρ = b. The mass term dominates the diagonal at the
-  paper's τ, so Jacobi-preconditioned BiCGSTAB converges in a few dozen mat-vecs (4 ms at 5k
-  cells against 40–70 ms for a sparse LU of this 13-entries-a-row operator); it falls back to LU if
-  it does not reach the tolerance. Column sums of K vanish, so the mass error is bounded by the
-  residual sum (≈1e-16 relative).
+  paper's τ, so Jacobi-preconditioned BiCGSTAB from FiPy's initial guess (the variable's value)
+  converges in a few dozen mat-vecs (4 ms at 5k cells against 40–70 ms for a sparse LU of this
+  13-entries-a-row operator) to TRANSPORT_RTOL; it falls back to LU if it does not get there. The
+  solution is then balanced (`balance`): the sum of the equations over all cells, the discrete
+  global balance of mass, holds to round-off whatever the tolerance.
 - `ShermanMorrison`: the same plus the rank-one G-actin coupling of `terms.NonlocalCouplingTerm`.
 - `ViscousLU`: the coupled force balance `eq_x & eq_y` (eqs 2.4a, 3.26–3.28), rigid modes (D2):
   a kept SuperLU factor preconditioning GMRES across steps, to relative residual RTOL = 1e-10.
@@ -44,6 +45,11 @@ from .stress import rigid_modes
 RTOL = 1e-10
 MAX_KRYLOV = 12  # GMRES iterations (preconditioned by the kept factor) before refactorising
 REFACTOR_AFTER = 4  # a kept factor whose solve needed more iterations than this is dropped after the solve
+# Transport solve tolerance: relative residual of BiCGSTAB. Why 1e-12, not the round-off floor: the
+# last three decades cost a third of the iterations at 5k cells and stall at 4e-15–1e-14 on fine
+# meshes (34–49 iterations at 20k), for a change of ρ ~1e-12 relative, 1e7 below the discretisation
+# error. What the floor bought, conservation of myosin to 1e-15, `balance` restores exactly.
+TRANSPORT_RTOL = 1e-12
 EXTRAPOLATE = 2  # warm start: the polynomial of this degree through the last solutions (0: the last one)
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
@@ -140,12 +146,24 @@ class _FvSolver(ScipySolver):
         return True
 
 
-def jacobi_bicgstab(A, b, rtol, what="transport"):
-    """Jacobi-BiCGSTAB on the sparse A, x0 = D⁻¹b; sparse LU if it does not reach `rtol`.
-    Returns (x, used_lu)."""
+def balance(x, residual_sum, column_sum):
+    """x + δ·1 with δ = Σr / Σ_ij A_ij (r = b − A x, given by its sum; column_sum = 1ᵀA1): the
+    uniform correction after which the equations summed over all cells hold exactly, Σ (A x) = Σ b.
+    For transport that sum is the global balance, (c0/τ) Σ V ρ = Σ b plus the reactions (K's columns
+    sum to zero), so the mass is what an exact solve gives to round-off; δ is of the solve's
+    tolerance (~1e-12 relative), far below what the positivity checks or the error estimate see.
+    1ᵀA1 is dominated by the mass term c0 |Ω|/τ > 0."""
+    return x + residual_sum / column_sum if column_sum != 0.0 else x
+
+
+def jacobi_bicgstab(A, b, rtol, what="transport", x0=None):
+    """Jacobi-BiCGSTAB on the sparse A from x0 (default, or not finite: the Jacobi guess D⁻¹b);
+    sparse LU if it does not reach `rtol`. Returns (x, used_lu)."""
     dinv = 1.0 / A.diagonal()
     M = spla.LinearOperator(A.shape, matvec=lambda v: dinv * v, dtype=float)
-    x, info = spla.bicgstab(A, b, x0=dinv * b, rtol=rtol, atol=0.0, M=M, maxiter=500)
+    if x0 is None or np.shape(x0) != b.shape or not np.all(np.isfinite(x0)):
+        x0 = dinv * b
+    x, info = spla.bicgstab(A, b, x0=x0, rtol=rtol, atol=0.0, M=M, maxiter=500)
     used_lu = info != 0 or not np.all(np.isfinite(x))
     if used_lu:
         try:
@@ -158,38 +176,54 @@ def jacobi_bicgstab(A, b, rtol, what="transport"):
 
 
 class JacobiBiCGSTAB(_FvSolver):
-    """Jacobi-preconditioned BiCGSTAB to relative residual `tolerance` (default 1e-15), from the
-    Jacobi guess D⁻¹b (not the variable's old value, so a step does not depend on what the variable
-    held), with a sparse-LU fallback; `fallbacks` counts the solves that needed it."""
+    """Jacobi-preconditioned BiCGSTAB to relative residual `tolerance` (default TRANSPORT_RTOL) from
+    the variable's value (FiPy's initial guess; `transport.Transport` sets it to the extrapolated new
+    level, so a step depends on the history only), balanced (`balance`), with a sparse-LU fallback;
+    `fallbacks` counts the solves that needed it."""
 
-    def __init__(self, tolerance=1e-15, name="transport"):
+    def __init__(self, tolerance=TRANSPORT_RTOL, name="transport"):
         super().__init__(tolerance=tolerance)
         self.name, self.fallbacks = name, 0
 
+    def reset(self):
+        """Nothing is kept across solves (the guess is the variable's value)."""
+
     def _solve_(self, L, x, b):
-        x, lu = jacobi_bicgstab(L, np.asarray(b, float), self.tolerance, self.name)
+        b = np.asarray(b, float)
+        x, lu = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=np.asarray(x, float))
         self.fallbacks += lu
-        return x
+        return balance(x, b.sum() - (L @ x).sum(), L.sum())
 
 
 class ShermanMorrison(_FvSolver):
     """Solve (S + a wᵀ) x = b, S the sparse matrix FiPy assembled and (a, w) the rank-one part of
     `coupling` (a `terms.NonlocalCouplingTerm` in the equation): x = y − z (wᵀy)/(1 + wᵀz) with
-    S y = b, S z = a, both by `inner`'s method (default Jacobi-BiCGSTAB). 1 + wᵀz ≥ 1 for the actin
-    equation (S⁻¹ positive on positive vectors for this mass-dominated operator, a ≥ 0), so the
-    update never breaks down."""
+    S y = b, S z = a, both by Jacobi-BiCGSTAB, then balanced for the whole operator (`balance`).
+    1 + wᵀz ≥ 1 for the actin equation (S⁻¹ positive on positive vectors for this mass-dominated
+    operator, a ≥ 0), so the update never breaks down. Initial guesses: y from the variable's value
+    x (FiPy's) as x + z s, and z from the last solve's z (a changes by O(τ) a step); `reset()` drops
+    that z, so that a run resumed from a checkpoint takes the steps a run going on takes."""
 
-    def __init__(self, coupling, tolerance=1e-15, name="actin (implicit reaction)"):
+    def __init__(self, coupling, tolerance=TRANSPORT_RTOL, name="actin (implicit reaction)"):
         super().__init__(tolerance=tolerance)
         self.coupling, self.name, self.fallbacks = coupling, name, 0
         coupling.state["solver"] = self
+        self.reset()
+
+    def reset(self):
+        self._last = None  # (z, s) of the last solve
 
     def _solve_(self, L, x, b):
         a, w = self.coupling.state["rank_one"]
-        y, l1 = jacobi_bicgstab(L, np.asarray(b, float), self.tolerance, self.name)
-        z, l2 = jacobi_bicgstab(L, a, self.tolerance, "actin (Sherman-Morrison)")
+        b, x = np.asarray(b, float), np.asarray(x, float)
+        z0, s0 = self._last if self._last is not None and self._last[0].shape == x.shape else (None, 0.0)
+        y, l1 = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=x if z0 is None else x + z0 * s0)
+        z, l2 = jacobi_bicgstab(L, a, self.tolerance, "actin (Sherman-Morrison)", x0=z0)
         self.fallbacks += l1 + l2
-        return y - z * ((w @ y) / (1.0 + w @ z))
+        s = (w @ y) / (1.0 + w @ z)
+        self._last = (z, s)
+        x = y - z * s
+        return balance(x, b.sum() - (L @ x).sum() - a.sum() * (w @ x), L.sum() + a.sum() * w.sum())
 
 
 def _add_to_diagonal(A, rows, value):

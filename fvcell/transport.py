@@ -40,7 +40,7 @@ import scipy.sparse as sp
 
 from .geometry import Geometry, Topology
 from .kinetics import newton_rate, rho_cyt
-from .solvers import JacobiBiCGSTAB, ShermanMorrison, SolveError  # noqa: F401  (SolveError: part of the API)
+from .solvers import TRANSPORT_RTOL, JacobiBiCGSTAB, ShermanMorrison, SolveError  # noqa: F401  (SolveError: part of the API)
 from .terms import (ConsistentDiffusionTerm, ExplicitReactionTerm, ImplicitReactionTerm, LagrangianTransientTerm,
                     NonlocalCouplingTerm, diffusion_matrix)  # noqa: F401
 
@@ -71,7 +71,7 @@ class Transport:
     rho_m, rho_a (CellVariables), gamma_m (Γm per face, an array), myosin, actin (the equations), and
     their solvers myosin_solver, actin_solver."""
 
-    def __init__(self, mesh, model, implicit: str, *, rtol: float = 1e-15):
+    def __init__(self, mesh, model, implicit: str, *, rtol: float = TRANSPORT_RTOL):
         from fipy import CellVariable
 
         from .schemes import IMPLICIT
@@ -105,6 +105,20 @@ class Transport:
             self.actin_solver = JacobiBiCGSTAB(rtol, name="actin (implicit decay)" if implicit == "decay" else "transport")
         self.actin = self.mass_a == right
 
+    def guess(self, scheme, masses) -> np.ndarray:
+        """The solves' initial guess (FiPy's: the variable's value): the cell masses extrapolated to
+        t^{n+1} over the new volumes, ((1+ω) Mⁿ − ω Mⁿ⁻¹)/V^{n+1}, ω = τ_n/τ_{n−1} read off the mass
+        coefficients (c1 = −(1+ω); a one-level start takes Mⁿ). It depends on the history only, so a
+        resumed run solves from the guess a run going on solves from."""
+        w = -scheme.c[1] - 1.0 if masses[1] is not None and scheme.c[2] != 0.0 else 0.0
+        m = masses[0] if w == 0.0 else (1.0 + w) * masses[0] - w * masses[1]
+        return m / self.mesh.geom.volumes
+
+    def reset(self):
+        """Drop what the solvers keep across steps (`ShermanMorrison`'s last rank-one solve)."""
+        self.myosin_solver.reset()
+        self.actin_solver.reset()
+
     def myosin_step(self, scheme, dt, masses, gamma_face) -> np.ndarray:
         """ρm^{n+1} on the mesh as it is now: masses = (Vρm)ⁿ, (Vρm)ⁿ⁻¹; Γm on faces (eq 3.38a)."""
         from .fvmesh import refresh_terms
@@ -112,6 +126,7 @@ class Transport:
         self.gamma_m[:] = gamma_face
         self.mass_m.set_history(scheme.c, masses)
         refresh_terms(self.myosin)
+        self.rho_m.value = self.guess(scheme, masses)
         self.myosin.solve(var=self.rho_m, dt=dt, solver=self.myosin_solver)
         return np.array(self.rho_m.value)
 
@@ -136,18 +151,19 @@ class Transport:
         else:
             self.explicit.set_history(scheme.r, history)
         refresh_terms(self.actin)
+        self.rho_a.value = self.guess(scheme, masses)
         self.actin.solve(var=self.rho_a, dt=dt, solver=self.actin_solver)
         return np.array(self.rho_a.value)
 
 
-def solve(scheme, dt, g: Geometry, gamma_face, b, *, rtol=1e-15) -> np.ndarray:
+def solve(scheme, dt, g: Geometry, gamma_face, b, *, rtol=TRANSPORT_RTOL) -> np.ndarray:
     """One step's ρ^{n+1} from (c0 V^{n+1}/τ − K^{n+1}) ρ = b on geometry `g` (its topology's FVMesh):
     LagrangianTransientTerm (c0 only) == ConsistentDiffusionTerm(Γ) + the whole b as one explicit
     source, by Jacobi-BiCGSTAB."""
     return _one_step(scheme, dt, g, gamma_face, b, None, None, rtol)
 
 
-def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=1e-15) -> np.ndarray:
+def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=TRANSPORT_RTOL) -> np.ndarray:
     """One step's ρa^{n+1} for the scheme's split of the actin reaction, b the explicit right-hand
     side (`rhs`) and history (Qⁿ, Qⁿ⁻¹) as the stepper keeps it: implicit "none": `solve`;
     "decay": (c0 V/τ + e V − K) ρ = b; "decay+nonlocal": (c0 V/τ + e V − K + u wᵀ) ρ = b + ρtot u,

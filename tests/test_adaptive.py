@@ -104,7 +104,7 @@ def test_variable_step_formula_is_second_order_for_the_actin_kinetics(disk, sche
         st = Stepper.start(topo, d.points, np.full(nc, 0.5), np.ones(nc), model, T / N, still, scheme=scheme)
         lev, _ = run_steps(st, step_times(T, N))
         errs.append(abs(lev.rho_a.mean() - exact(T)[0]))
-        assert np.ptp(lev.rho_a) < 1e-12   # stays uniform
+        assert np.ptp(lev.rho_a) < 1e-10   # stays uniform (to the solves' tolerance at steps up to 0.05: 1.2e-11 measured)
     p = orders(errs)
     print(f"\n{scheme} kinetics, variable steps: errors", ", ".join(f"{e:.2e}" for e in errs), "orders", np.round(p, 2))
     assert np.all(p[1:] > 1.8)

@@ -195,7 +195,8 @@ def test_fipys_own_solvers_stand_in():
 
 def test_nonlocal_coupling_needs_its_solver_and_matches_the_dense_solve():
     """The rank-one G-actin coupling: refused by a solver that cannot apply it; with ShermanMorrison,
-    the dense solve of (c0V/τ + eV − K + u wᵀ) ρ = b + ρtot u (measured ≤ 1e-13 relative)."""
+    the dense solve of (c0V/τ + eV − K + u wᵀ) ρ = b + ρtot u (measured ≤ 1e-13 relative with the inner
+    solves at 1e-15; 3e-12 at the default TRANSPORT_RTOL = 1e-12)."""
     d = disk_mesh(300)
     mesh = FVMesh.from_disk(d)
     g, model, dt = mesh.geom, Model(), 1e-2
@@ -208,7 +209,7 @@ def test_nonlocal_coupling_needs_its_solver_and_matches_the_dense_solve():
     eq = mass == ConsistentDiffusionTerm(model.d, var=u) + ImplicitReactionTerm(-model.e, var=u) + coupling
     with pytest.raises(TypeError, match="ShermanMorrison"):
         eq.solve(var=u, dt=dt, solver=JacobiBiCGSTAB())
-    eq.solve(var=u, dt=dt, solver=ShermanMorrison(coupling))
+    eq.solve(var=u, dt=dt, solver=ShermanMorrison(coupling, tolerance=1e-15))
     gstar = model.k3 * rho_n ** 2 / (1 + rho_n ** 2) + model.k4
     uu = V * gstar / V.sum()
     A = (sp.diags(1.5 * V / dt + model.e * V) - diffusion_matrix(g, np.full(len(g.lengths), model.d))).toarray()

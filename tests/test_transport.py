@@ -164,7 +164,7 @@ def test_uniform_kinetics_against_solve_ivp(rho_tot):
             lev = st.step()
             ts.append(lev.t)
             vals.append(lev.rho_a.mean())
-            assert np.ptp(lev.rho_a) < 1e-10  # stays uniform
+            assert np.ptp(lev.rho_a) < 1e-9  # stays uniform (to the solves' 1e-12 over 1000 steps; 1e-10 measured)
         ref = uniform_kinetics(ts, model, 1.0, area)
         errs.append(np.max(np.abs(np.array(vals) - ref)))
     order = fitted_order(dts, errs)
