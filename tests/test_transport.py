@@ -232,3 +232,45 @@ def test_stale_fipy_term_after_move_is_wrong_and_rebuilt_term_is_right():
     assert np.max(np.abs(stale - on_old)) <= 1e-12 * scale
     assert np.max(np.abs(fresh - on_new)) <= 1e-12 * scale
     assert np.max(np.abs(stale - fresh)) > 1e-3 * scale
+
+
+@pytest.mark.parametrize("kind", ["myosin", "actin-nonlocal"])
+def test_loose_solves_are_balanced_to_round_off(kind):
+    """`solvers.balance`: at a loose BiCGSTAB tolerance (1e-6) the solution still satisfies the
+    summed equations, the discrete global balance, to round-off: myosin's mass is conserved and the
+    actin mass change equals the summed right-hand side. Measured: 1.4e-16 (myosin) and 3.3e-15
+    (actin) relative with the balance, 4.6e-8 and 3.6e-8 without it (checked on purpose)."""
+    from fipy import CellVariable
+
+    from fvcell.fvmesh import FVMesh
+    from fvcell.schemes import SBDF2_STIFF
+    from fvcell.solvers import JacobiBiCGSTAB, ShermanMorrison
+    from fvcell.terms import (ConsistentDiffusionTerm, ImplicitReactionTerm, LagrangianTransientTerm,
+                              NonlocalCouplingTerm)
+
+    mesh = FVMesh.from_disk(disk_mesh(500))
+    g, model, dt = mesh.geom, Model(), 1e-2
+    V, (x, y) = g.volumes, g.centres.T
+    rho_n = 1 + 0.3 * x + 0.2 * np.sin(3 * y)
+    u = CellVariable(mesh=mesh, value=0.0)
+    mass = LagrangianTransientTerm(var=u)
+    mass.set_history(SBDF2_STIFF.c, (V * rho_n, V * rho_n))
+    gamma = 1 / (1 + 2 * rho_n)
+    gf = 0.5 * (gamma[g.topo.left] + gamma[np.where(g.topo.right >= 0, g.topo.right, g.topo.left)])
+    if kind == "myosin":
+        eq, solver = mass == ConsistentDiffusionTerm(gf, var=u), JacobiBiCGSTAB(tolerance=1e-6)
+        eq.solve(var=u, dt=dt, solver=solver)
+        err = abs(V @ np.array(u.value) - V @ rho_n) / (V @ rho_n)
+    else:
+        coupling = NonlocalCouplingTerm(model, var=u)
+        coupling.set_state(rho_n)
+        eq = mass == ConsistentDiffusionTerm(model.d, var=u) + ImplicitReactionTerm(-model.e, var=u) + coupling
+        eq.solve(var=u, dt=dt, solver=ShermanMorrison(coupling, tolerance=1e-6))
+        r = np.array(u.value)
+        # the summed equations: Σ (1.5 V r − 1.5 V ρⁿ)/τ = Σ (V g* (ρtot − V·r)/|Ω| − e V r), K's columns summing to zero
+        gstar = model.k3 * rho_n ** 2 / (1 + rho_n ** 2) + model.k4
+        lhs = 1.5 * (V @ r - V @ rho_n) / dt
+        rhs = (V @ gstar) * (model.rho_tot - V @ r) / V.sum() - model.e * (V @ r)
+        err = abs(lhs - rhs) / (1.5 * (V @ rho_n) / dt)
+    print(f"\n{kind}: balance error {err:.1e} relative at BiCGSTAB tolerance 1e-6")
+    assert err <= 1e-13
