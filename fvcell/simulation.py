@@ -96,7 +96,7 @@ class ForceBalanceFlow:
     def __call__(self, level: Level) -> Flow:
         if self.balance is None or self.balance.mesh.geom is not level.geom:
             raise RuntimeError("ForceBalanceFlow: not attached to a mesh at this level (give it to a Stepper)")
-        v = self.balance.solve(level.rho_a, level.rho_m, self.delta(level))
+        v = self.balance.solve(level.rho_a, level.rho_m, self.delta(level), t=level.t)
         if not (v.residual <= RESIDUAL_LIMIT) or not np.all(np.isfinite(v.beta)):
             raise force_balance_error(v, level)
         self.last = v

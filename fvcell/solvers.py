@@ -295,7 +295,8 @@ class ViscousLU(_FvSolver):
     """The force balance as FiPy assembles it, L β = b with L = −K (−ξV): SuperLU of K̂, kept and
     reused while the mesh moves as the preconditioner of GMRES (`_block_gmres`, both right-hand
     sides at once) to a relative residual of RTOL per right-hand side, from the last three
-    solutions extrapolated quadratically (EXTRAPOLATE; refactorised when a solve needs more than
+    solutions extrapolated quadratically (EXTRAPOLATE; in the solve's `time` when the caller sets
+    it before solving, as `force_balance.ForceBalance.solve` does; refactorised when a solve needs more than
     REFACTOR_AFTER iterations, or does not converge in MAX_KRYLOV). A factor costs ~60 triangular
     solves at 5k cells; on the paper's runs one factor serves hundreds of steps at 0–2 iterations. The geometry (rigid modes, volumes) is read from the
     variables' mesh.
@@ -310,7 +311,7 @@ class ViscousLU(_FvSolver):
     (GMRES iterations; 0: a fresh factor's direct solve met RTOL), `stats` (factorisations, reused).
 
     State and determinism: a solve's result depends only on (matrix, right-hand side, state), the
-    state being the kept factor, the pins and the last three solutions (warm start); no timing or
+    state being the kept factor, the pins and the last three solutions with their times (warm start); no timing or
     other outside input enters. `reset()` drops that state (checkpoints: a reset solver and a fresh
     one give bitwise-identical results from then on).
     """
@@ -327,7 +328,7 @@ class ViscousLU(_FvSolver):
         The result of a solve depends only on (matrix, right-hand side, this state), so a solver
         reset at a checkpoint and a fresh solver (as a run restored from that checkpoint makes)
         give bitwise-identical results from then on. `stats` (counters only) are kept."""
-        self.pins, self.lu, self._x0 = None, None, None
+        self.pins, self.lu, self._x0, self.time = None, None, None, None
         self.multiplier, self.residual, self.refinements = np.zeros(3), np.nan, 0
 
     def _factor_solve(self, L, pins, rhs, kind):
@@ -367,20 +368,28 @@ class ViscousLU(_FvSolver):
     def _guess(self, rhs, kind):
         """Warm start: the last EXTRAPOLATE + 1 solutions of this kind (fewer if fewer are kept)
         extrapolated by the polynomial through them (the mesh and the state move smoothly from
-        step to step), or zero."""
+        step to step), or zero. The polynomial is in the solve's `time` when the caller sets it
+        (Lagrange weights at the actual times: an adaptive run's steps vary by up to 2x from one to
+        the next, and equal-spacing weights then miss by a multiple of the change), else in the
+        solve count (equal spacing)."""
         k, xs = self._x0 if self._x0 is not None else (None, [])
-        if k != kind or not xs or xs[0].shape != rhs.shape:
+        if k != kind or not xs or xs[0][1].shape != rhs.shape:
             return np.zeros_like(rhs)
-        coef = {1: (1.0,), 2: (2.0, -1.0), 3: (3.0, -3.0, 1.0)}[len(xs)]
-        x = coef[0] * xs[0]
-        for c, xk in zip(coef[1:], xs[1:]):
+        ts = [t for t, _ in xs]
+        if self.time is not None and all(t is not None for t in ts) and len(set(ts + [self.time])) == len(ts) + 1:
+            coef = [np.prod([(self.time - ts[m]) / (ts[j] - ts[m]) for m in range(len(ts)) if m != j])
+                    for j in range(len(ts))]
+        else:
+            coef = {1: (1.0,), 2: (2.0, -1.0), 3: (3.0, -3.0, 1.0)}[len(xs)]
+        x = coef[0] * xs[0][1]
+        for c, (_, xk) in zip(coef[1:], xs[1:]):
             x += c * xk
         return x
 
     def _remember(self, X, kind):
         k, xs = self._x0 if self._x0 is not None else (None, [])
-        keep = xs[:EXTRAPOLATE] if k == kind and xs and xs[0].shape == X.shape else []
-        self._x0 = (kind, [X.copy()] + keep)
+        keep = xs[:EXTRAPOLATE] if k == kind and xs and xs[0][1].shape == X.shape else []
+        self._x0 = (kind, [(self.time, X.copy())] + keep)
 
     def _solve_(self, L, x, b):
         # Worked in FiPy's sign, L = −K (−ξV) and b = −load; SuperLU's pivoting is by magnitude and

@@ -462,3 +462,31 @@ def test_fast_path_equals_converged_fipy_sweeps(load, xi):
     assert slow.residual <= 1e-8
     assert np.allclose(fast.multiplier, slow.multiplier, rtol=1e-6, atol=1e-12)
     assert np.array_equal(fast.net_force, slow.net_force) or np.allclose(fast.net_force, slow.net_force, atol=1e-15)
+
+
+def test_warm_start_extrapolates_in_time_at_uneven_steps():
+    """ViscousLU's warm start is the polynomial through the last three solutions at their times
+    (`ForceBalance.solve(t=...)`): for a load quadratic in t, solved at uneven times (step ratios
+    0.5 and 2, as an adaptive run takes), the fourth solve starts from the exact β and needs 0
+    GMRES iterations; without times (equal-spacing weights) the guess is off by a multiple of the
+    change and it needs >= 1. Measured: 0 against 1."""
+    from fvcell.terms import PrescribedForce
+
+    d = disk_mesh(800)
+    mesh = FVMesh.from_disk(d)
+    x, y = mesh.geom.centres.T
+    V = mesh.geom.volumes
+    base = np.column_stack([V * np.sin(2 * x), V * np.cos(3 * y)])
+    lin = np.column_stack([V * x * y, -V * x])
+    quad = np.column_stack([V * (x * x - y), V * np.sin(y)])
+    times = (0.0, 0.01, 0.015, 0.025)
+    out = {}
+    for timed in (True, False):
+        force = PrescribedForce(base)
+        bal = fb.ForceBalance(mesh, Model(), np.zeros(len(V)), load=force)
+        for t in times:
+            force.load = base + t * lin + t * t * quad
+            v = bal.solve(t=t if timed else None)
+        out[timed] = v.iterations
+    print(f"\nGMRES iterations of the 4th solve: {out[True]} with times, {out[False]} without")
+    assert out[True] == 0 and out[False] >= 1
