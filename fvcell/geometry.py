@@ -248,15 +248,16 @@ def geometry(topo: Topology, points) -> Geometry:
     mid = 0.5 * (points[f0] + points[f1])
     L, R = topo.left, topo.right
     interior = R >= 0
-    sign = np.where(np.sum(n * (mid - cen[L]), 1) < 0, -1.0, 1.0)
+    cl = cen[L]
+    sign = np.where(n[:, 0] * (mid[:, 0] - cl[:, 0]) + n[:, 1] * (mid[:, 1] - cl[:, 1]) < 0, -1.0, 1.0)
     n *= sign[:, None]
     t = np.column_stack([-n[:, 1], n[:, 0]])
     # order the face's vertices so that x_b − x_a = |f| t
-    forward = np.sum(d * t, 1) > 0
+    forward = d[:, 0] * t[:, 0] + d[:, 1] * t[:, 1] > 0
     a = np.where(forward, f0, f1)
     b = np.where(forward, f1, f0)
     xr = np.where(interior[:, None], cen[np.where(interior, R, 0)], mid)
-    e = xr - cen[L]
+    e = xr - cl
     P = interpolation(topo, points, cen)
     pat, shape = topo.pattern, (topo.n_faces, topo.n_cells)
     fi = np.flatnonzero(interior)
@@ -264,8 +265,8 @@ def geometry(topo: Topology, points) -> Geometry:
     f = pat.g_face
     term = pat.g_side * P.data[pat.g_k] * (np.where(forward, 1.0, -1.0) / length)[f]
     Gt = sp.csr_matrix((np.bincount(pat.gt[0], term, len(pat.gt[1])), pat.gt[1], pat.gt[2]), shape=shape)
-    en = np.sum(e * n, 1)
-    et = np.sum(e * t, 1)
+    en = e[:, 0] * n[:, 0] + e[:, 1] * n[:, 1]
+    et = e[:, 0] * t[:, 0] + e[:, 1] * t[:, 1]
     # Gn = [(u_R − u_L) − (e·t) Gt u] / (e·n) on interior faces
     gn = np.bincount(pat.gn[0], (-et / en)[f] * term, len(pat.gn[1]))
     gn += np.bincount(pat.gn_jump_r, 1.0 / en[fi], len(gn)) - np.bincount(pat.gn_jump_l, 1.0 / en[fi], len(gn))

@@ -82,7 +82,9 @@ def _p_weights(P, sv, sc):
 
 
 def _vertex_points(topo, geom):
-    """Vertex coordinates recovered from the geometry: x_a, x_b = x_f ∓ |f| t / 2."""
+    """Vertex coordinates: the geometry's own, else recovered from it: x_a, x_b = x_f ∓ |f| t / 2."""
+    if getattr(geom, "points", None) is not None:
+        return geom.points
     pts, half = np.zeros((topo.n_vertices, 2)), 0.5 * geom.lengths[:, None] * geom.tangents
     pts[geom.a], pts[geom.b] = geom.midpoints - half, geom.midpoints + half
     return pts
