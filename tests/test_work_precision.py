@@ -29,6 +29,9 @@ def test_ladder_rules():
     ad = {(k["cells"], k["rtol"]) for k in c if k["method"] == "fvcell-adaptive" and k["scene"] == "paper-uniform"}
     assert (500, 1e-6) in ad and (20000, 1e-4) in ad and (20000, 1e-6) not in ad
     assert {rt for _, rt in ad} == set(wp.RTOLS)
+    # paper-polarized's ladder: every rtol, on the meshes up to ADAPTIVE_MAX_CELLS only
+    pol = {(k["cells"], k["rtol"]) for k in c if k["method"] == "fvcell-adaptive" and k["scene"] == "paper-polarized"}
+    assert (500, 1e-6) in pol and (1000, 1e-6) in pol and not any(n > 1000 for n, _ in pol)
     full = wp.cases(full=True)
     assert len(full) > len(c)
 
@@ -41,6 +44,20 @@ def test_richardson_recovers_a_synthetic_limit():
     q, s = wp._richardson(ns, curves)
     assert abs(s - 1.0) < 1e-6
     assert np.max(np.abs(q - limit)) < 1e-10
+
+
+@pytest.mark.parametrize("order", [1.0, 0.5])
+def test_self_convergence_recovers_the_tolerance_order(order):
+    """Rungs whose error is C rtol^p (a p-dependent shape in t): the slope of the consecutive changes
+    is p, with no reference; a ladder with a rung missing uses only the complete pairs."""
+    t = np.linspace(0, 1, 51)
+    rows = [dict(scene="s", method="fvcell-adaptive", target_cells=500, status="ok", rtol=rt,
+                 curves={"area": 2 + 0.5 * t + 3.0 * rt ** order * np.sin(3 * t + 0.1)})
+            for rt in (1e-2, 1e-3, 1e-4, 1e-5, 1e-6)]
+    (cells, d, slope), = wp.self_convergence(rows, "s", "area")
+    assert cells == 500 and sorted(d) == [1e-5, 1e-4, 1e-3] and abs(slope - order) < 0.01
+    (_, d, slope), = wp.self_convergence([r for r in rows if r["rtol"] != 1e-4], "s", "area")
+    assert sorted(d) == [1e-5] and math.isnan(slope)
 
 
 def test_pareto_and_cheapest():

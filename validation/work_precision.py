@@ -68,8 +68,10 @@ RTOL_FINE = (1e-3, 1e-4)                 # on meshes from FINE_FROM cells (unles
 # paper-polarized's transient is a bistable front along x = 0 that the pointwise error control
 # resolves step by step: 10 896 steps to T = 0.5 at 500 cells and rtol 1e-6 (paper-uniform: 1 445
 # to T = 1), and more than 10 minutes for one run at 2 000 cells, rtol 1e-5 (stopped). The
-# default study runs the adaptive ladder on paper-uniform only (--full: both).
-ADAPTIVE_SCENES = ("paper-uniform",)
+# default study runs paper-polarized's adaptive ladder on the meshes up to ADAPTIVE_MAX_CELLS only
+# (--full: all), enough for its tolerance proportionality.
+ADAPTIVE_SCENES = ("paper-uniform", "paper-polarized")
+ADAPTIVE_MAX_CELLS = {"paper-polarized": 1000}
 SCENES = {"paper-uniform": 1.0, "paper-polarized": 0.5}   # scene -> window end T (window [0, T])
 CELLS = (500, 1000, 2000, 5000, 10000, 20000)
 DTS = (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
@@ -106,6 +108,8 @@ def cases(scenes=None, cells=CELLS, dts=DTS, *, full=False, methods=METHODS, rep
                 if not full and sc not in ADAPTIVE_SCENES:
                     continue
                 for c in cells:
+                    if not full and c > ADAPTIVE_MAX_CELLS.get(sc, math.inf):
+                        continue
                     for rt in sorted(rtols, reverse=True):
                         if not full and c >= FINE_FROM and rt not in RTOL_FINE:
                             continue
@@ -474,6 +478,31 @@ def tolerance_slopes(rows, scene, q, rtols=(1e-3, 1e-4, 1e-5, 1e-6)) -> list:
     return out
 
 
+def self_convergence(rows, scene, q, rtols=(1e-3, 1e-4, 1e-5, 1e-6)) -> list:
+    """Tolerance proportionality without a reference: per mesh, the change between consecutive
+    rungs of the adaptive ladder, d(r) = max over the error grid of |q(r)/q(r/10) − 1| for r and
+    r/10 both in `rtols`, and the slope of log d against log r (1: error proportional to rtol, since
+    d(r) = e(r) − e(r/10) ≈ 0.9 e(r) then). It needs no zero-step limit, whose own error (the
+    first-order Richardson of `tolerance_slopes`, ~1e-5 in the actin transient) hides the errors of
+    the tight rungs. Returns [(cells, {r: d(r)}, slope)]."""
+    import numpy as np
+
+    out = []
+    for c in sorted({r["target_cells"] for r in rows if r["scene"] == scene and r["method"] == "fvcell-adaptive"}):
+        by = {r["rtol"]: np.asarray(r["curves"][q]) for r in rows
+              if r["scene"] == scene and r["method"] == "fvcell-adaptive" and r["target_cells"] == c
+              and r["status"] == "ok" and r.get("curves")}
+        d = {}
+        for rt in rtols:
+            fine = min(by, key=lambda k: abs(k - rt / 10), default=None)
+            if rt in by and fine is not None and abs(fine - rt / 10) <= 1e-3 * rt and fine in rtols:
+                d[rt] = float(np.max(np.abs(by[rt][1:] / by[fine][1:] - 1)))
+        use = [t for t in d if d[t] > 0]
+        slope = float(np.polyfit(np.log10(use), np.log10([d[t] for t in use]), 1)[0]) if len(use) >= 2 else math.nan
+        out.append((c, dict(sorted(d.items(), reverse=True)), slope))
+    return out
+
+
 def time_error_estimate(rows, scene, method, q, dt=REF_DT):
     """max over the meshes that have both of max_t |q(dt) / q(smallest dt) − 1| (same mesh), or nan."""
     import numpy as np
@@ -532,6 +561,15 @@ def report(rows, out, command, refs=None, load="") -> Path:
         for q in QUANTITIES:
             for c, errs, slope in tolerance_slopes(rows, sc, q):
                 L.append(f"| {sc} | {q} | {c} | " + " / ".join(_f(errs.get(t), ".1e") for t in RTOLS)
+                         + f" | {_f(slope, '.2f')} |")
+    L += ["", "Without a reference: the change between consecutive rungs, max_t |q(r)/q(r/10) − 1| "
+          "(`self_convergence`), and its fitted slope against log r over r = 1e-3, 1e-4, 1e-5 "
+          "(1: error proportional to rtol).", "",
+          "| scene | quantity | cells | change r → r/10 at r = 1e-3 / 1e-4 / 1e-5 | slope |", "|---|---|---|---|---|"]
+    for sc in sorted({r["scene"] for r in rows}):
+        for q in QUANTITIES:
+            for c, d, slope in self_convergence(rows, sc, q):
+                L.append(f"| {sc} | {q} | {c} | " + " / ".join(_f(d.get(t), ".1e") for t in (1e-3, 1e-4, 1e-5))
                          + f" | {_f(slope, '.2f')} |")
     L += ["", "## Reference", ""]
     for sc, ref in refs.items():
