@@ -224,16 +224,18 @@ def own_myosin(topo, g, m, levels, dt, coefficient):
 
 
 def test_stepper_myosin_step_is_eq_3_38a_with_the_lagged_coefficient():
-    """The stepper's myosin equals 3.38a redone with Γ(ρaⁿ) to round-off, and differs from the
-    variant with Γ(ρa^{n+1}) by O(τ) (measured: 0 and 7.4e-5 max at τ = 2.5e-3, 300 cells; a stepper
-    that used ρa^{n+1}, ρm, the wrong level, or the actin diffusivity fails the first assertion)."""
+    """The stepper's myosin equals 3.38a redone with Γ(ρaⁿ) to the solves' tolerance, and differs
+    from the variant with Γ(ρa^{n+1}) by O(τ) (measured: 1.2e-10 and 7.4e-5 max at τ = 2.5e-3, 300
+    cells; 1.2e-10 since both solve to a relative residual of 1e-12 from different initial guesses,
+    0 when they solved to the round-off floor; a stepper that used ρa^{n+1}, ρm, the wrong level, or
+    the actin diffusivity fails the first assertion)."""
     dt = 2.5e-3
     topo, g, m, levels = lag_run(dt)
     mine = own_myosin(topo, g, m, levels, dt, "lagged")
     new = own_myosin(topo, g, m, levels, dt, "new")
     diff, lag = np.max(np.abs(mine - levels[-1][1])), np.max(np.abs(new - levels[-1][1]))
     print(f"\nstepper vs own lagged 3.38a: {diff:.1e}; vs Γ(ρa^(n+1)): {lag:.1e}")
-    assert diff <= 1e-12
+    assert diff <= 1e-9
     assert lag > 1e-5
 
 
