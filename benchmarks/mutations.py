@@ -78,12 +78,12 @@ MUTATIONS = [
              "k3 scaled by 1.01 in the actin reaction (kinetics.reaction)"),
     # --- one or more per numerics module -----------------------------------------------------
     Mutation("geometry-cross-sign", "fvcell/geometry.py",
-             "gn = np.bincount(pat.gn[0], -et[f] / en[f] * term, len(pat.gn[1]))",
-             "gn = np.bincount(pat.gn[0], et[f] / en[f] * term, len(pat.gn[1]))",
+             "gn = np.bincount(pat.gn[0], (-et / en)[f] * term, len(pat.gn[1]))",
+             "gn = np.bincount(pat.gn[0], (et / en)[f] * term, len(pat.gn[1]))",
              "sign of the non-orthogonal (cross-diffusion) correction of the face gradient flipped (geometry)"),
     Mutation("geometry-interp-unweighted", "fvcell/geometry.py",
-             "w = 1.0 / np.sum(dx * dx, 1)\n    basis", "w = 1.0 / np.sqrt(np.sum(dx * dx, 1))\n    basis",
-             "vertex interpolation weights 1/|x_c − x_v| instead of 1/|x_c − x_v|² (geometry.interpolation; still linear-exact)"),
+             "w = 1.0 / np.sum(dx * dx, 1)\n    x, y", "w = 1.0 / np.sqrt(np.sum(dx * dx, 1))\n    x, y",
+             "vertex interpolation weights 1/|x_c − x_v| instead of 1/|x_c − x_v|² (geometry.plane_first_row; still linear-exact)"),
     Mutation("transport-no-lengths", "fvcell/terms.py",
              "return (g.C @ _diag(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()",
              "return (g.C @ _diag(np.asarray(gamma_face) * np.mean(g.lengths)) @ g.Gn).tocsr()",
@@ -115,8 +115,8 @@ MUTATIONS = [
              "return model.k3 * rho_a**2 / (1 + rho_a**2)",
              "k4 dropped from the feedback g(ρa) of the decay / stiff schemes (schemes.feedback)"),
     Mutation("stepper-myosin-gamma-from-rho-m", "fvcell/stepper.py",
-             "gam_m = transport.face_average(self.topo, myosin_diffusivity(lev.rho_a, m))",
-             "gam_m = transport.face_average(self.topo, myosin_diffusivity(lev.rho_m, m))",
+             "gam = myosin_diffusivity(lev.rho_a, m)",
+             "gam = myosin_diffusivity(lev.rho_m, m)",
              "myosin diffusivity evaluated from ρm instead of ρa (stepper)"),
     Mutation("stepper-new-volumes", "fvcell/stepper.py",
              "V = lev.geom.volumes\n            Ra = scheme.history", "V = g.volumes\n            Ra = scheme.history",
@@ -127,6 +127,14 @@ MUTATIONS = [
     Mutation("mesh-ring-off-l", "fvcell/mesh.py",
              "rows = [(nb, 1.0, 0.0), (nl, l, np.pi / nl)]", "rows = [(nb, 1.0, 0.0), (nl, 0.99 * l, np.pi / nl)]",
              "the periphery ring of vertices at r = 0.99 l instead of l (mesh.disk_mesh)"),
+    # --- the solvers' tolerance and warm starts (issue 13) --------------------------------------------
+    Mutation("solvers-balance-off", "fvcell/solvers.py",
+             "return x + residual_sum / column_sum if column_sum != 0.0 else x", "return x",
+             "transport solutions not balanced after the 1e-12 BiCGSTAB stop (solvers.balance)"),
+    Mutation("viscous-guess-ignores-time", "fvcell/solvers.py",
+             "if self.time is not None and all(t is not None for t in ts)",
+             "if False and all(t is not None for t in ts)",
+             "viscous warm start with equal-spacing weights whatever the solves' times (solvers.ViscousLU._guess)"),
     # --- the claims study (issue 14): its root finder, run metrics and parameters -------------------
     Mutation("claims-jump-factor", "validation/claims.py",
              'kind = "jump" if abs(df) > jump_min and slope > 20 * scale else "smooth"',
@@ -297,7 +305,8 @@ def main(argv=None):
             baseline = run_tests(copy, tests, a.timeout)
             print(f"baseline: returncode {baseline['returncode']} ({baseline['seconds']:.0f} s) {baseline['tail']}", flush=True)
         rows = check(muts, copy, tests, a.timeout, log=lambda s: print(s, flush=True))
-    command = "nice -n 10 python benchmarks/mutations.py" + (f" --source {a.source}" if a.source != "worktree" else "")
+    command = "nice -n 10 python benchmarks/mutations.py" + (f" --source {a.source}" if a.source != "worktree" else "") \
+        + (" --only " + " ".join(a.only) if a.only else "")
     ok = write_report(rows, baseline, label, tests, Path(a.md), Path(a.json), command, a.previous)
     print(f"wrote {a.md} and {a.json}: {'all caught' if ok else 'NOT all caught'}")
     return 0 if ok else 1
