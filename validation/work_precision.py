@@ -519,6 +519,18 @@ def time_error_estimate(rows, scene, method, q, dt=REF_DT):
     return best
 
 
+def _slope_table(rows, per_mesh, rtols) -> list:
+    """Table rows '| scene | quantity | cells | values at `rtols` | slope |' of a per-mesh tolerance
+    analysis (`tolerance_slopes` or `self_convergence`: (cells, {rtol: value}, slope) per mesh)."""
+    out = []
+    for sc in sorted({r["scene"] for r in rows}):
+        for q in QUANTITIES:
+            for c, vals, slope in per_mesh(rows, sc, q):
+                out.append(f"| {sc} | {q} | {c} | " + " / ".join(_f(vals.get(t), ".1e") for t in rtols)
+                           + f" | {_f(slope, '.2f')} |")
+    return out
+
+
 def report(rows, out, command, refs=None, load="") -> Path:
     """Write work-precision.csv, work-precision.png, work-precision.md (and the curves as JSON) into `out`."""
     import json
@@ -557,20 +569,12 @@ def report(rows, out, command, refs=None, load="") -> Path:
           "smallest fixed sbdf2 steps), and the fitted slope of log error against log rtol over rtol 1e-3 … 1e-6 "
           "(1: error proportional to the tolerance).", "",
           "| scene | quantity | cells | error at rtol 1e-2 / 1e-3 / 1e-4 / 1e-5 / 1e-6 | slope |", "|---|---|---|---|---|"]
-    for sc in sorted({r["scene"] for r in rows}):
-        for q in QUANTITIES:
-            for c, errs, slope in tolerance_slopes(rows, sc, q):
-                L.append(f"| {sc} | {q} | {c} | " + " / ".join(_f(errs.get(t), ".1e") for t in RTOLS)
-                         + f" | {_f(slope, '.2f')} |")
+    L += _slope_table(rows, tolerance_slopes, RTOLS)
     L += ["", "Without a reference: the change between consecutive rungs, max_t |q(r)/q(r/10) − 1| "
           "(`self_convergence`), and its fitted slope against log r over r = 1e-3, 1e-4, 1e-5 "
           "(1: error proportional to rtol).", "",
           "| scene | quantity | cells | change r → r/10 at r = 1e-3 / 1e-4 / 1e-5 | slope |", "|---|---|---|---|---|"]
-    for sc in sorted({r["scene"] for r in rows}):
-        for q in QUANTITIES:
-            for c, d, slope in self_convergence(rows, sc, q):
-                L.append(f"| {sc} | {q} | {c} | " + " / ".join(_f(d.get(t), ".1e") for t in (1e-3, 1e-4, 1e-5))
-                         + f" | {_f(slope, '.2f')} |")
+    L += _slope_table(rows, self_convergence, (1e-3, 1e-4, 1e-5))
     L += ["", "## Reference", ""]
     for sc, ref in refs.items():
         if ref is None:
