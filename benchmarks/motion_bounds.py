@@ -74,6 +74,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     rec = Recorder()
     motion.check_motion = rec
+    motion.motion_ok = lambda *a, **k: False  # check_mesh calls check_motion (the recorder) every step
     rows = []
     if not a.map_only:
         hard = [

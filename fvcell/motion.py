@@ -39,8 +39,8 @@ def check_mesh(points, triangles, *, min_quality=0.05, where="", old_points=None
     if not np.isfinite(q[worst]) or q[worst] < min_quality:
         kind = "inverted or degenerate" if not (q[worst] > 0) else "badly shaped"
         raise MeshError(f"mesh {kind} cell {worst} (quality {q[worst]:.3g} < {min_quality}){where}")
-    if old_points is not None:
-        check_motion(old_points, points, triangles, dt, where=where)
+    if old_points is not None and not motion_ok(old_points, points, triangles):
+        check_motion(old_points, points, triangles, dt, where=where)  # raises, naming the cell and the bound
     return float(q[worst])
 
 
@@ -64,10 +64,17 @@ MAX_ROTATION = 0.1      # radians: |rotation angle of the polar decomposition of
 MAX_AREA_CHANGE = 0.1   # |det F - 1|: relative change of a cell's area in one step
 
 
-def edge_matrices(points, triangles) -> np.ndarray:
-    """(Nc, 2, 2) edge matrices E = [x1 − x0, x2 − x0] (columns) of the triangles."""
-    P = np.asarray(points, float)[triangles]
-    return np.stack([P[:, 1] - P[:, 0], P[:, 2] - P[:, 0]], axis=2)
+def _deformation_parts(old_points, new_points, triangles):
+    """F's entries (f00, f01, f10, f11), each (Nc,), of `deformation`, from the edge vectors in
+    closed form (2x2 inverse): 1 ms at 5k cells against 4 for the stacked product."""
+    old, new = np.asarray(old_points, float), np.asarray(new_points, float)
+    i, j, k = triangles[:, 0], triangles[:, 1], triangles[:, 2]
+    a, c = old[j, 0] - old[i, 0], old[j, 1] - old[i, 1]    # E_old = [[a, b], [c, d]]
+    b, d = old[k, 0] - old[i, 0], old[k, 1] - old[i, 1]
+    A, C = new[j, 0] - new[i, 0], new[j, 1] - new[i, 1]    # E_new = [[A, B], [C, D]]
+    B, D = new[k, 0] - new[i, 0], new[k, 1] - new[i, 1]
+    det = a * d - b * c
+    return (A * d - B * c) / det, (B * a - A * b) / det, (C * d - D * c) / det, (D * a - C * b) / det
 
 
 def deformation(old_points, new_points, triangles) -> np.ndarray:
@@ -81,11 +88,25 @@ def deformation(old_points, new_points, triangles) -> np.ndarray:
     >>> bool(np.allclose(deformation(x, x @ A.T + 3.0, tri)[0], A))
     True
     """
-    Eo, En = edge_matrices(old_points, triangles), edge_matrices(new_points, triangles)
-    a, b, c, d = Eo[:, 0, 0], Eo[:, 0, 1], Eo[:, 1, 0], Eo[:, 1, 1]
-    det = a * d - b * c
-    inv = np.stack([np.stack([d, -b], 1), np.stack([-c, a], 1)], 1) / det[:, None, None]
-    return En @ inv
+    f00, f01, f10, f11 = _deformation_parts(old_points, new_points, triangles)
+    return np.stack([np.stack([f00, f01], 1), np.stack([f10, f11], 1)], 1)
+
+
+def _bounded_measures(f00, f01, f10, f11):
+    """(min_real, rotation, det F − 1) per cell: the three quantities `check_motion` bounds."""
+    tr, det = f00 + f11, f00 * f11 - f01 * f10
+    disc = (0.5 * tr) ** 2 - det
+    min_real = np.where(disc >= 0, 0.5 * tr - np.sqrt(np.abs(disc)), 0.5 * tr)
+    return min_real, np.arctan2(f10 - f01, tr), det - 1.0
+
+
+def motion_ok(old_points, new_points, triangles, *, min_eigenvalue=MIN_EIGENVALUE, max_rotation=MAX_ROTATION,
+              max_area_change=MAX_AREA_CHANGE) -> bool:
+    """True when every cell meets the three bounds of `check_motion` (the same numbers it tests);
+    the cheap test of every step, `check_motion` being called for the message only when it fails."""
+    min_real, rotation, area_change = _bounded_measures(*_deformation_parts(old_points, new_points, triangles))
+    return bool(np.all(min_real > min_eigenvalue) and np.all(np.abs(rotation) <= max_rotation)
+                and np.all(np.abs(area_change) <= max_area_change))
 
 
 @dataclass(frozen=True)
@@ -127,22 +148,16 @@ def motion_measures(old_points, new_points, triangles, dt, *, min_eigenvalue=MIN
     eigenvalues 1 + τ'μ (real part > m while τ' Re μ > m − 1), rotation atan2(τ'(G₁₀ − G₀₁),
     2 + τ' tr G) (polar angle of a 2×2 matrix), det F = 1 + τ' tr G + τ'² det G.
     """
-    F = deformation(old_points, new_points, triangles)
-    f00, f01, f10, f11 = F[:, 0, 0], F[:, 0, 1], F[:, 1, 0], F[:, 1, 1]
-    tr, det = f00 + f11, f00 * f11 - f01 * f10
-    disc = (0.5 * tr) ** 2 - det
-    root = np.sqrt(np.abs(disc))
-    min_real = np.where(disc >= 0, 0.5 * tr - root, 0.5 * tr)
-    rotation = np.arctan2(f10 - f01, tr)
-    D = F - np.eye(2)
+    f00, f01, f10, f11 = _deformation_parts(old_points, new_points, triangles)
+    min_real, rotation, area_change = _bounded_measures(f00, f01, f10, f11)
+    d00, d11 = f00 - 1.0, f11 - 1.0   # D = F − I
     # ‖D‖₂ of a 2×2 matrix in closed form (σ_max² = (‖D‖_F² + √(‖D‖_F⁴ − 4 det² D))/2): a batched SVD
     # cost 2.5 ms a step at 5k cells
-    fro2 = np.sum(D * D, axis=(1, 2))
-    ddet = D[:, 0, 0] * D[:, 1, 1] - D[:, 0, 1] * D[:, 1, 0]
+    fro2 = d00 * d00 + f01 * f01 + f10 * f10 + d11 * d11
+    ddet = d00 * d11 - f01 * f10
     strain = np.sqrt(0.5 * (fro2 + np.sqrt(np.maximum(fro2 * fro2 - 4 * ddet * ddet, 0.0))))
     # the velocity gradient and the largest step for each bound
-    G = D / dt
-    g00, g01, g10, g11 = G[:, 0, 0], G[:, 0, 1], G[:, 1, 0], G[:, 1, 1]
+    g00, g01, g10, g11 = d00 / dt, f01 / dt, f10 / dt, d11 / dt
     gt, gd = g00 + g11, g00 * g11 - g01 * g10
     gdisc = (0.5 * gt) ** 2 - gd
     groot = np.sqrt(np.abs(gdisc))
@@ -155,7 +170,7 @@ def motion_measures(old_points, new_points, triangles, dt, *, min_eigenvalue=MIN
     dt_area = np.minimum(_smallest_positive_root(gd, gt, -max_area_change),
                          _smallest_positive_root(gd, gt, max_area_change))
     max_dt = np.minimum(np.minimum(dt_eig, dt_rot), dt_area)
-    return Motion(strain, min_real, rotation, det - 1.0, max_dt)
+    return Motion(strain, min_real, rotation, area_change, max_dt)
 
 
 def check_motion(old_points, new_points, triangles, dt, *, min_eigenvalue=MIN_EIGENVALUE,
