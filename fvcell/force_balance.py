@@ -71,11 +71,13 @@ class ForceBalance:
     the active stress."""
 
     def __init__(self, mesh, model, delta, *, split: bool = True, load=None, solver=None):
-        from fipy import CellVariable, ImplicitSourceTerm
+        from fipy import ImplicitSourceTerm
+
+        from .fvmesh import FVCellVariable
 
         self.mesh, self.model = mesh, model
         self.delta = np.asarray(delta, float)
-        self.beta = (CellVariable(mesh=mesh, name="beta1", value=0.0), CellVariable(mesh=mesh, name="beta2", value=0.0))
+        self.beta = (FVCellVariable(mesh=mesh, name="beta1", value=0.0), FVCellVariable(mesh=mesh, name="beta2", value=0.0))
         self.stress = ViscousStress(mesh.topo, self.delta if split else None)
         self.force = ActiveStress(mesh.topo, model) if load is None else load
         T = self.stress.terms(self.beta)

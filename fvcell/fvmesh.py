@@ -23,10 +23,35 @@ True
 from __future__ import annotations
 
 import numpy as np
+from fipy import CellVariable
 from fipy.meshes.mesh2D import Mesh2D
 
 from .geometry import Topology, geometry
 from .mesh import DiskMesh, circumcentres
+
+
+class FVCellVariable(CellVariable):
+    """FiPy's CellVariable; on one process, setting it to an array with one value per cell takes
+    the array as it is. FiPy maps every value through the global-to-local cell ids first, the
+    identity on one process, by building an operator variable for the indexing (0.5 ms at 5k
+    cells, for the four values the transport sets and solves a step). Parallel meshes and other
+    values take FiPy's path.
+
+    >>> from fvcell.mesh import disk_mesh
+    >>> m = FVMesh.from_disk(disk_mesh(200))
+    >>> u, v = FVCellVariable(mesh=m, value=0.0), CellVariable(mesh=m, value=0.0)
+    >>> x = np.arange(m.numberOfCells, dtype=float)
+    >>> u.value, v.value = x, x
+    >>> x[0] = 7.0                       # a copy was taken, as FiPy's
+    >>> bool(np.array_equal(u.value, v.value)), float(u.value[0])
+    (True, 0.0)
+    """
+
+    def _globalToLocalValue(self, value):
+        if (isinstance(value, np.ndarray) and value.shape[-1:] == (self._globalNumberOfElements,)
+                and self.mesh.communicator.Nproc == 1):
+            return value
+        return super()._globalToLocalValue(value)
 
 
 def _faces(triangles):

@@ -165,9 +165,9 @@ class Operator:
         """{(c, d): K_cd (CSR, Nc × Nc)} for `geom`; `weights`: P's weights in stencil order
         (default geom.P's, see `split_weights`)."""
         fi = self.fi
-        n, t, e, length = geom.normals[fi], geom.tangents[fi], geom.e[fi], geom.lengths[fi]
-        en, et = np.sum(e * n, 1), np.sum(e * t, 1)
-        nx, ny, tx, ty = n[:, 0], n[:, 1], t[:, 0], t[:, 1]
+        nx, ny, tx, ty = geom.normals[fi, 0], geom.normals[fi, 1], geom.tangents[fi, 0], geom.tangents[fi, 1]
+        ex, ey, length = geom.e[fi, 0], geom.e[fi, 1], geom.lengths[fi]
+        en, et = ex * nx + ey * ny, ex * tx + ey * ty
         alpha = (2 * nx * nx + ny * ny, nx * ny, nx * ny, nx * nx + 2 * ny * ny)
         gamma = (2 * nx * tx + ny * ty, ny * tx, nx * ty, nx * tx + 2 * ny * ty)
         s0 = np.where(geom.a[fi] == self.f0, -1.0, 1.0)  # sign of vertex f0 in P_b − P_a
