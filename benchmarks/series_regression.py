@@ -4,7 +4,7 @@ compare two such sets column by column.
     python benchmarks/series_regression.py run DIR [--cells 1000] [--t-end 0.3]
     python benchmarks/series_regression.py compare DIR_BEFORE DIR_AFTER [--tol 1e-10]
 
-`run` writes DIR/<load>_<scheme>.csv (the 13 series columns, one row per step) for the 6 pairs, and
+`run` writes DIR/<load>_<scheme>.csv (the 13 series columns, one row per step) for the 8 pairs, and
 one run of the polarized scene with the current-radius periphery (D4) and friction ξ = 0.01 (D2). To get the "before"
 set of an older commit, run it from a worktree of that commit:
 `git worktree add /tmp/before <commit>; PYTHONPATH=/tmp/before python benchmarks/series_regression.py run /tmp/series-before`.
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 LOADS = ("total-stress", "paper-weak-form")
-SCHEMES = ("sbdf2", "sbdf2-decay", "sbdf2-stiff")
+SCHEMES = ("sbdf2", "sbdf2-decay", "sbdf2-stiff", "sbdf2-newton")
 SMALL = 1e-3
 # the other physics switches: the polarized scene with the current-radius periphery and friction
 EXTRA = {"polarized_current-radius_friction": ("paper-polarized", dict(load="paper-weak-form", periphery="current-radius",

@@ -22,7 +22,7 @@ depends on `implicit`:
   O(τ²) error, so the scheme stays second order; g of any real number lies in [k4, k3 + k4]).
   Nothing is left explicit (r = 0) and the stepper keeps Q = ρa itself for the extrapolation.
   The coupling is rank one (it acts only through ∫ρa), so the matrix is sparse + u wᵀ and
-  `fvcell.transport.solve_actin` solves it by Sherman–Morrison around the sparse solve. The only
+  `fvcell.transport.solve_actin` solves it with the rank-one part in the Krylov mat-vec. The only
   explicit pieces left are the g'(ρ) ρcyt part (through g*, a growth rate, not a decay) and the
   mesh motion / myosin coefficient, as in the paper.
 

@@ -170,14 +170,12 @@ def _at(t, times) -> bool:
 
 
 def _reset_solvers(stepper):
-    """Drop what the solvers keep across steps (the force balance's factor and warm start, the actin
-    solver's last rank-one solve), so that the steps after a checkpoint are the same whether the run
-    goes on or is resumed from it."""
-    balance = getattr(stepper.flow, "balance", None)
-    for solver in (getattr(balance, "solver", None), stepper.transport):
-        reset = getattr(solver, "reset", None)
-        if reset is not None:
-            reset()
+    """Drop what the force balance's solver keeps across steps (its factor and warm start), so that
+    the steps after a checkpoint are the same whether the run goes on or is resumed from it. (The
+    transport's solvers keep nothing: their guess is the variable's value, set from the history.)"""
+    reset = getattr(getattr(getattr(stepper.flow, "balance", None), "solver", None), "reset", None)
+    if reset is not None:
+        reset()
 
 
 def run(scene: str | None = None, params: Parameters | None = None, *, out=None, progress: bool = False,

@@ -6,7 +6,8 @@
   13-entries-a-row operator) to TRANSPORT_RTOL; it falls back to LU if it does not get there. The
   solution is then balanced (`balance`): the sum of the equations over all cells, the discrete
   global balance of mass, holds to round-off whatever the tolerance.
-- `ShermanMorrison`: the same plus the rank-one G-actin coupling of `terms.NonlocalCouplingTerm`.
+- `RankOneBiCGSTAB`: the same plus the rank-one G-actin coupling of `terms.NonlocalCouplingTerm`,
+  applied in the mat-vec.
 - `ViscousLU`: the coupled force balance `eq_x & eq_y` (eqs 2.4a, 3.26–3.28), rigid modes (D2):
   a kept SuperLU factor preconditioning GMRES across steps, to relative residual RTOL = 1e-10.
 
@@ -97,34 +98,13 @@ class _Matrix(_ScipyMeshMatrix):
                 self.matrix = sp.csr_matrix((np.concatenate([A.data, B.data]), np.concatenate([A.indices, B.indices]),
                                              A.indptr + B.indptr), shape=A.shape)
                 return self
-            if A.shape == B.shape and A.nnz and B.nnz and A.indices.max() < B.indices.min():
-                self.matrix = _merge_columns(A, B)  # the variables of one equation: side by side
-                return self
+        # anything else, e.g. the two variables' blocks of one equation (disjoint columns): scipy's
+        # sum (0.3 ms at 5k cells; merging the rows in numpy instead cost 3 ms, measured)
         return super()._iadd(other, sign)
 
     def putDiagonal(self, vector):  # FiPy's writes in place: never into an aliased matrix
         self.matrix = self.matrix.copy()
         super().putDiagonal(vector)
-
-
-def _merge_columns(A, B):
-    """A + B for CSR matrices whose columns are disjoint, all of A's left of all of B's: each row
-    is A's row then B's, without arithmetic. Exact zeros are dropped as scipy's sum drops them,
-    so the result equals A + B entry for entry and in pattern."""
-    n = A.shape[0]
-    ca, cb = np.diff(A.indptr), np.diff(B.indptr)
-    pa = np.arange(A.nnz) + np.repeat(B.indptr[:-1], ca)
-    pb = np.arange(B.nnz) + np.repeat(A.indptr[1:], cb)
-    data = np.empty(A.nnz + B.nnz, np.result_type(A.data, B.data))
-    idx = np.empty(A.nnz + B.nnz, np.result_type(A.indices, B.indices))
-    data[pa], data[pb] = A.data, B.data
-    idx[pa], idx[pb] = A.indices, B.indices
-    C = sp.csr_matrix((data, idx, A.indptr + B.indptr), shape=(n, A.shape[1]))
-    if not (A.has_sorted_indices and B.has_sorted_indices):
-        C.sort_indices()
-    if np.any(data == 0):
-        C.eliminate_zeros()
-    return C
 
 
 def _first_row(A):
@@ -156,20 +136,32 @@ def balance(x, residual_sum, column_sum):
     return x + residual_sum / column_sum if column_sum != 0.0 else x
 
 
-def jacobi_bicgstab(A, b, rtol, what="transport", x0=None):
+def jacobi_bicgstab(A, b, rtol, what="transport", x0=None, rank_one=None):
     """Jacobi-BiCGSTAB on the sparse A from x0 (default, or not finite: the Jacobi guess D⁻¹b);
-    sparse LU if it does not reach `rtol`. Returns (x, used_lu)."""
-    dinv = 1.0 / A.diagonal()
+    sparse LU if it does not reach `rtol`. rank_one = (a, w): the system is (A + a wᵀ) x = b, the
+    rank-one part applied in the mat-vec (one inner product) and in the Jacobi diagonal
+    diag(A) + a∘w; its LU fallback is Sherman–Morrison around A's factor. Returns (x, used_lu)."""
+    d = A.diagonal()
+    op = A
+    if rank_one is not None:
+        a, w = rank_one
+        d = d + a * w
+        op = spla.LinearOperator(A.shape, matvec=lambda v: A @ v + a * (w @ v), dtype=float)
+    dinv = 1.0 / d
     M = spla.LinearOperator(A.shape, matvec=lambda v: dinv * v, dtype=float)
     if x0 is None or np.shape(x0) != b.shape or not np.all(np.isfinite(x0)):
         x0 = dinv * b
-    x, info = spla.bicgstab(A, b, x0=x0, rtol=rtol, atol=0.0, M=M, maxiter=500)
+    x, info = spla.bicgstab(op, b, x0=x0, rtol=rtol, atol=0.0, M=M, maxiter=500)
     used_lu = info != 0 or not np.all(np.isfinite(x))
     if used_lu:
         try:
-            x = spla.splu(A.tocsc(), permc_spec="COLAMD").solve(b)
+            lu = spla.splu(A.tocsc(), permc_spec="COLAMD")
         except RuntimeError as err:
             raise SolveError(f"{what} solve failed (BiCGSTAB info {info}, then LU: {err})") from err
+        x = lu.solve(b)
+        if rank_one is not None:  # (A + a wᵀ)⁻¹ b = y − z (wᵀy)/(1 + wᵀz), y = A⁻¹b, z = A⁻¹a
+            z = lu.solve(a)
+            x = x - z * ((w @ x) / (1.0 + w @ z))
     if not np.all(np.isfinite(x)):
         raise SolveError(f"{what} solve returned non-finite values")
     return x, used_lu
@@ -185,9 +177,6 @@ class JacobiBiCGSTAB(_FvSolver):
         super().__init__(tolerance=tolerance)
         self.name, self.fallbacks = name, 0
 
-    def reset(self):
-        """Nothing is kept across solves (the guess is the variable's value)."""
-
     def _solve_(self, L, x, b):
         b = np.asarray(b, float)
         x, lu = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=np.asarray(x, float))
@@ -195,34 +184,25 @@ class JacobiBiCGSTAB(_FvSolver):
         return balance(x, b.sum() - (L @ x).sum(), L.sum())
 
 
-class ShermanMorrison(_FvSolver):
+class RankOneBiCGSTAB(_FvSolver):
     """Solve (S + a wᵀ) x = b, S the sparse matrix FiPy assembled and (a, w) the rank-one part of
-    `coupling` (a `terms.NonlocalCouplingTerm` in the equation): x = y − z (wᵀy)/(1 + wᵀz) with
-    S y = b, S z = a, both by Jacobi-BiCGSTAB, then balanced for the whole operator (`balance`).
-    1 + wᵀz ≥ 1 for the actin equation (S⁻¹ positive on positive vectors for this mass-dominated
-    operator, a ≥ 0), so the update never breaks down. Initial guesses: y from the variable's value
-    x (FiPy's) as x + z s, and z from the last solve's z (a changes by O(τ) a step); `reset()` drops
-    that z, so that a run resumed from a checkpoint takes the steps a run going on takes."""
+    `coupling` (a `terms.NonlocalCouplingTerm` in the equation), by one Jacobi-BiCGSTAB with the
+    rank-one part in the mat-vec (`jacobi_bicgstab`), from the variable's value (FiPy's initial
+    guess), then balanced for the whole operator (`balance`). One Krylov solve where Sherman–Morrison
+    takes two (S y = b and S z = a): measured on the paper's adaptive run, 7–33 iterations and
+    2.9–11 ms against 8–30 ms for the pair, results 2e-11 apart at TRANSPORT_RTOL. Nothing is kept
+    across solves."""
 
     def __init__(self, coupling, tolerance=TRANSPORT_RTOL, name="actin (implicit reaction)"):
         super().__init__(tolerance=tolerance)
         self.coupling, self.name, self.fallbacks = coupling, name, 0
         coupling.state["solver"] = self
-        self.reset()
-
-    def reset(self):
-        self._last = None  # (z, s) of the last solve
 
     def _solve_(self, L, x, b):
         a, w = self.coupling.state["rank_one"]
-        b, x = np.asarray(b, float), np.asarray(x, float)
-        z0, s0 = self._last if self._last is not None and self._last[0].shape == x.shape else (None, 0.0)
-        y, l1 = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=x if z0 is None else x + z0 * s0)
-        z, l2 = jacobi_bicgstab(L, a, self.tolerance, "actin (Sherman-Morrison)", x0=z0)
-        self.fallbacks += l1 + l2
-        s = (w @ y) / (1.0 + w @ z)
-        self._last = (z, s)
-        x = y - z * s
+        b = np.asarray(b, float)
+        x, lu = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=np.asarray(x, float), rank_one=(a, w))
+        self.fallbacks += lu
         return balance(x, b.sum() - (L @ x).sum() - a.sum() * (w @ x), L.sum() + a.sum() * w.sum())
 
 

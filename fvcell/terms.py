@@ -291,8 +291,8 @@ class NonlocalCouplingTerm(FvTerm):
     (`set_state`; the stepper extrapolates it to t^{n+1}, `fvcell.schemes`).
 
     Its matrix is rank one, −u wᵀ with u = V g*/|Ω|, w = V, which no sparse matrix holds: the term
-    puts ρtot u in the right-hand side and leaves u wᵀ to a solver that applies it by Sherman–
-    Morrison (`fvcell.solvers.ShermanMorrison(inner, coupling=term)`). Solving with any other solver
+    puts ρtot u in the right-hand side and leaves u wᵀ to a solver that applies it in its
+    mat-vec (`fvcell.solvers.RankOneBiCGSTAB(coupling=term)`). Solving with any other solver
     is refused, since it would drop the coupling."""
 
     def __init__(self, model, var=None, scale=1.0):
@@ -308,7 +308,7 @@ class NonlocalCouplingTerm(FvTerm):
         st = self.state
         if st["solver"] is None:
             raise TypeError("NonlocalCouplingTerm needs a solver that applies its rank-one part: "
-                            "solver=fvcell.solvers.ShermanMorrison(inner, coupling=term)")
+                            "solver=fvcell.solvers.RankOneBiCGSTAB(coupling=term)")
         if st["rho_star"] is None:
             raise ValueError("NonlocalCouplingTerm: call set_state(rho_star) before solving")
         V = geom.volumes

@@ -13,8 +13,8 @@ myosin: Γ = 1/(1 + a ρa) frozen at ρaⁿ (eq 3.38a), R = 0; actin: Γ = d, R 
 and each step updates the terms' history in place and calls `eq.solve(var, dt=τ, solver=...)`.
 The scheme (`fvcell.schemes`) treats diffusion implicitly on the new mesh; the actin reaction is
 explicit (`ExplicitReactionTerm`: 2Rⁿ − Rⁿ⁻¹, the paper's), or its decay −eρ implicit
-(`ImplicitReactionTerm`), or also the G-actin coupling (`NonlocalCouplingTerm`, rank one, solved by
-Sherman–Morrison), and for sbdf2-newton the feedback's linearisation k*(ρ − ρ*) (an
+(`ImplicitReactionTerm`), or also the G-actin coupling (`NonlocalCouplingTerm`, rank one, applied in
+the mat-vec of the solver, `solvers.RankOneBiCGSTAB`), and for sbdf2-newton the feedback's linearisation k*(ρ − ρ*) (an
 `ImplicitReactionTerm` with a rate per cell and an `ExplicitReactionTerm`). K's columns sum to zero, so Σ_i V_i ρ_i changes only by the reaction, to round-off.
 
 `solve` / `solve_actin` are one-shot forms of one step (tests); `solve_fipy` is the test oracle with
@@ -40,7 +40,7 @@ import scipy.sparse as sp
 
 from .geometry import Geometry, Topology
 from .kinetics import newton_rate, rho_cyt
-from .solvers import TRANSPORT_RTOL, JacobiBiCGSTAB, ShermanMorrison, SolveError  # noqa: F401  (SolveError: part of the API)
+from .solvers import TRANSPORT_RTOL, JacobiBiCGSTAB, RankOneBiCGSTAB, SolveError  # noqa: F401  (SolveError: part of the API)
 from .terms import (ConsistentDiffusionTerm, ExplicitReactionTerm, ImplicitReactionTerm, LagrangianTransientTerm,
                     NonlocalCouplingTerm, diffusion_matrix)  # noqa: F401
 
@@ -72,15 +72,14 @@ class Transport:
     their solvers myosin_solver, actin_solver."""
 
     def __init__(self, mesh, model, implicit: str, *, rtol: float = TRANSPORT_RTOL):
-        from fipy import CellVariable
-
+        from .fvmesh import FVCellVariable
         from .schemes import IMPLICIT
 
         if implicit not in IMPLICIT:
             raise ValueError(f"implicit = {implicit!r}: choose one of {', '.join(IMPLICIT)}")
         self.mesh, self.model, self.implicit = mesh, model, implicit
-        self.rho_m = CellVariable(mesh=mesh, name="rho_m", value=0.0)
-        self.rho_a = CellVariable(mesh=mesh, name="rho_a", value=0.0)
+        self.rho_m = FVCellVariable(mesh=mesh, name="rho_m", value=0.0)
+        self.rho_a = FVCellVariable(mesh=mesh, name="rho_a", value=0.0)
         self.gamma_m = np.ones(mesh.numberOfFaces)  # Γm per face, updated in place each step
         self.mass_m = LagrangianTransientTerm(var=self.rho_m)
         self.myosin = self.mass_m == ConsistentDiffusionTerm(coeff=self.gamma_m, var=self.rho_m)
@@ -98,7 +97,7 @@ class Transport:
                 self.newton = (ImplicitReactionTerm(np.zeros(mesh.numberOfCells), var=self.rho_a),
                                ExplicitReactionTerm(var=self.rho_a))
                 right = right + self.newton[0] + self.newton[1]
-            self.actin_solver = ShermanMorrison(self.coupling, rtol)
+            self.actin_solver = RankOneBiCGSTAB(self.coupling, rtol)
         else:
             self.explicit = ExplicitReactionTerm(var=self.rho_a)
             right = right + self.explicit
@@ -113,11 +112,6 @@ class Transport:
         w = -scheme.c[1] - 1.0 if masses[1] is not None and scheme.c[2] != 0.0 else 0.0
         m = masses[0] if w == 0.0 else (1.0 + w) * masses[0] - w * masses[1]
         return m / self.mesh.geom.volumes
-
-    def reset(self):
-        """Drop what the solvers keep across steps (`ShermanMorrison`'s last rank-one solve)."""
-        self.myosin_solver.reset()
-        self.actin_solver.reset()
 
     def myosin_step(self, scheme, dt, masses, gamma_face) -> np.ndarray:
         """ρm^{n+1} on the mesh as it is now: masses = (Vρm)ⁿ, (Vρm)ⁿ⁻¹; Γm on faces (eq 3.38a)."""
@@ -167,7 +161,7 @@ def solve_actin(scheme, dt, g: Geometry, gamma_face, b, history, model, *, rtol=
     """One step's ρa^{n+1} for the scheme's split of the actin reaction, b the explicit right-hand
     side (`rhs`) and history (Qⁿ, Qⁿ⁻¹) as the stepper keeps it: implicit "none": `solve`;
     "decay": (c0 V/τ + e V − K) ρ = b; "decay+nonlocal": (c0 V/τ + e V − K + u wᵀ) ρ = b + ρtot u,
-    u = V g*/|Ω|, w = V (Sherman–Morrison, `solvers.ShermanMorrison`)."""
+    u = V g*/|Ω|, w = V (`solvers.RankOneBiCGSTAB`)."""
     if scheme.implicit not in ("none", "decay", "decay+nonlocal"):
         raise ValueError(f"scheme {scheme.name!r}: unknown implicit split {scheme.implicit!r}")
     return _one_step(scheme, dt, g, gamma_face, b, history, model, rtol)
@@ -192,7 +186,7 @@ def _one_step(scheme, dt, g, gamma_face, b, history, model, rtol):
     if implicit == "decay+nonlocal":
         coupling = NonlocalCouplingTerm(model, var=u)
         coupling.set_state(sum(x * q for x, q in zip(scheme.x, history) if x and q is not None))
-        right, solver = right + coupling, ShermanMorrison(coupling, rtol)
+        right, solver = right + coupling, RankOneBiCGSTAB(coupling, rtol)
     (mass == right).solve(var=u, dt=dt, solver=solver)
     return np.array(u.value)
 

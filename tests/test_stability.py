@@ -3,7 +3,7 @@ error (RunError naming the step and time) before producing garbage. "Garbage" in
 stepper's own checks (non-finite, rho < -1e-8, inverted / badly shaped cells) do not see: a growing
 or large period-2 oscillation that stays positive; `validation.stability.assess` detects it here.
 
-Also the new time scheme `sbdf2-stiff` (fvcell/schemes.py): the Sherman-Morrison solve, second order,
+Also the new time scheme `sbdf2-stiff` (fvcell/schemes.py): the rank-one (G-actin) solve, second order,
 conservation. The default part runs in well under 3 minutes (~300 cells, short windows); the long
 versions are marked slow. Run with -s to see the numbers.
 """

@@ -19,7 +19,7 @@ from fvcell.geometry import Topology, geometry
 from fvcell.mesh import disk_mesh
 from fvcell.parameters import Model
 from fvcell.schemes import BE, SBDF2, SBDF2_STIFF
-from fvcell.solvers import JacobiBiCGSTAB, ShermanMorrison, ViscousLU, _Matrix
+from fvcell.solvers import JacobiBiCGSTAB, RankOneBiCGSTAB, ViscousLU, _Matrix, jacobi_bicgstab
 from fvcell.stepper import Flow, Stepper
 from fvcell.terms import (ConsistentDiffusionTerm, ExplicitReactionTerm, ImplicitReactionTerm, LagrangianTransientTerm,
                           NonlocalCouplingTerm, diffusion_matrix)
@@ -194,9 +194,10 @@ def test_fipys_own_solvers_stand_in():
 
 
 def test_nonlocal_coupling_needs_its_solver_and_matches_the_dense_solve():
-    """The rank-one G-actin coupling: refused by a solver that cannot apply it; with ShermanMorrison,
-    the dense solve of (c0V/τ + eV − K + u wᵀ) ρ = b + ρtot u (measured ≤ 1e-13 relative with the inner
-    solves at 1e-15; 3e-12 at the default TRANSPORT_RTOL = 1e-12)."""
+    """The rank-one G-actin coupling: refused by a solver that cannot apply it; with RankOneBiCGSTAB,
+    the dense solve of (c0V/τ + eV − K + u wᵀ) ρ = b + ρtot u (measured 1.4e-14 relative at a
+    BiCGSTAB tolerance of 1e-14), and so is its LU fallback (Sherman–Morrison around the sparse
+    factor, 1.8e-15), taken when BiCGSTAB cannot reach its tolerance (0 here)."""
     d = disk_mesh(300)
     mesh = FVMesh.from_disk(d)
     g, model, dt = mesh.geom, Model(), 1e-2
@@ -207,16 +208,22 @@ def test_nonlocal_coupling_needs_its_solver_and_matches_the_dense_solve():
     mass.set_history(SBDF2_STIFF.c, (V * rho_n, V * rho_n))
     coupling.set_state(rho_n)
     eq = mass == ConsistentDiffusionTerm(model.d, var=u) + ImplicitReactionTerm(-model.e, var=u) + coupling
-    with pytest.raises(TypeError, match="ShermanMorrison"):
+    with pytest.raises(TypeError, match="RankOneBiCGSTAB"):
         eq.solve(var=u, dt=dt, solver=JacobiBiCGSTAB())
-    eq.solve(var=u, dt=dt, solver=ShermanMorrison(coupling, tolerance=1e-15))
+    solver = RankOneBiCGSTAB(coupling, tolerance=1e-14)
+    eq.solve(var=u, dt=dt, solver=solver)
     gstar = model.k3 * rho_n ** 2 / (1 + rho_n ** 2) + model.k4
     uu = V * gstar / V.sum()
-    A = (sp.diags(1.5 * V / dt + model.e * V) - diffusion_matrix(g, np.full(len(g.lengths), model.d))).toarray()
-    A += np.outer(uu, V)
+    S = sp.diags(1.5 * V / dt + model.e * V) - diffusion_matrix(g, np.full(len(g.lengths), model.d))
+    A = S.toarray() + np.outer(uu, V)
     b = (2.0 * V * rho_n - 0.5 * V * rho_n) / dt + model.rho_tot * uu
     want = np.linalg.solve(A, b)
-    assert np.max(np.abs(np.array(u.value) - want)) <= 1e-12 * np.max(np.abs(want))
+    err = np.max(np.abs(np.array(u.value) - want)) / np.max(np.abs(want))
+    x, used_lu = jacobi_bicgstab(S.tocsr(), b, 0.0, rank_one=(uu, V))
+    err_lu = np.max(np.abs(x - want)) / np.max(np.abs(want))
+    print(f"\nrank-one solve against the dense solve: {err:.1e}; its LU fallback {err_lu:.1e}")
+    assert solver.fallbacks == 0 and err <= 1e-12
+    assert used_lu and err_lu <= 1e-12
 
 
 def test_viscous_solver_keeps_its_factor_and_removes_rigid_modes():

@@ -244,7 +244,7 @@ def test_loose_solves_are_balanced_to_round_off(kind):
 
     from fvcell.fvmesh import FVMesh
     from fvcell.schemes import SBDF2_STIFF
-    from fvcell.solvers import JacobiBiCGSTAB, ShermanMorrison
+    from fvcell.solvers import JacobiBiCGSTAB, RankOneBiCGSTAB
     from fvcell.terms import (ConsistentDiffusionTerm, ImplicitReactionTerm, LagrangianTransientTerm,
                               NonlocalCouplingTerm)
 
@@ -265,7 +265,7 @@ def test_loose_solves_are_balanced_to_round_off(kind):
         coupling = NonlocalCouplingTerm(model, var=u)
         coupling.set_state(rho_n)
         eq = mass == ConsistentDiffusionTerm(model.d, var=u) + ImplicitReactionTerm(-model.e, var=u) + coupling
-        eq.solve(var=u, dt=dt, solver=ShermanMorrison(coupling, tolerance=1e-6))
+        eq.solve(var=u, dt=dt, solver=RankOneBiCGSTAB(coupling, tolerance=1e-6))
         r = np.array(u.value)
         # the summed equations: Σ (1.5 V r − 1.5 V ρⁿ)/τ = Σ (V g* (ρtot − V·r)/|Ω| − e V r), K's columns summing to zero
         gstar = model.k3 * rho_n ** 2 / (1 + rho_n ** 2) + model.k4
