@@ -74,7 +74,7 @@ def assert_sane(s):
 
 # --- the new scheme ----------------------------------------------------------------------------
 
-def test_sherman_morrison_solve_equals_the_dense_solve():
+def test_rank_one_solve_equals_the_dense_solve():
     d = disk_mesh(CELLS)
     topo = Topology.from_triangles(d.triangles)
     g = geometry(topo, d.points * 1.01)
