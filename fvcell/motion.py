@@ -66,7 +66,8 @@ MAX_AREA_CHANGE = 0.1   # |det F - 1|: relative change of a cell's area in one s
 
 def _deformation_parts(old_points, new_points, triangles):
     """F's entries (f00, f01, f10, f11), each (Nc,), of `deformation`, from the edge vectors in
-    closed form (2x2 inverse): 1 ms at 5k cells against 4 for the stacked product."""
+    closed form (2x2 inverse). `motion_ok` on them: 1 ms at 5k cells, against 4 for `check_motion`'s
+    full measures on stacked (Nc, 2, 2) products."""
     old, new = np.asarray(old_points, float), np.asarray(new_points, float)
     i, j, k = triangles[:, 0], triangles[:, 1], triangles[:, 2]
     a, c = old[j, 0] - old[i, 0], old[j, 1] - old[i, 1]    # E_old = [[a, b], [c, d]]

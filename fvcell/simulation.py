@@ -173,9 +173,9 @@ def _reset_solvers(stepper):
     """Drop what the force balance's solver keeps across steps (its factor and warm start), so that
     the steps after a checkpoint are the same whether the run goes on or is resumed from it. (The
     transport's solvers keep nothing: their guess is the variable's value, set from the history.)"""
-    reset = getattr(getattr(getattr(stepper.flow, "balance", None), "solver", None), "reset", None)
-    if reset is not None:
-        reset()
+    solver = getattr(getattr(stepper.flow, "balance", None), "solver", None)
+    if hasattr(solver, "reset"):
+        solver.reset()
 
 
 def run(scene: str | None = None, params: Parameters | None = None, *, out=None, progress: bool = False,

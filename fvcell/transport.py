@@ -14,8 +14,9 @@ and each step updates the terms' history in place and calls `eq.solve(var, dt=τ
 The scheme (`fvcell.schemes`) treats diffusion implicitly on the new mesh; the actin reaction is
 explicit (`ExplicitReactionTerm`: 2Rⁿ − Rⁿ⁻¹, the paper's), or its decay −eρ implicit
 (`ImplicitReactionTerm`), or also the G-actin coupling (`NonlocalCouplingTerm`, rank one, applied in
-the mat-vec of the solver, `solvers.RankOneBiCGSTAB`), and for sbdf2-newton the feedback's linearisation k*(ρ − ρ*) (an
-`ImplicitReactionTerm` with a rate per cell and an `ExplicitReactionTerm`). K's columns sum to zero, so Σ_i V_i ρ_i changes only by the reaction, to round-off.
+the solver's mat-vec, `solvers.RankOneBiCGSTAB`), and for sbdf2-newton the feedback's linearisation
+k*(ρ − ρ*) (an `ImplicitReactionTerm` with a rate per cell and an `ExplicitReactionTerm`). K's
+columns sum to zero, so Σ_i V_i ρ_i changes only by the reaction, to round-off.
 
 `solve` / `solve_actin` are one-shot forms of one step (tests); `solve_fipy` is the test oracle with
 FiPy's stock two-point DiffusionTerm and the cross-diffusion swept as a source.
