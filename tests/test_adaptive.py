@@ -5,7 +5,8 @@
   second order along a smoothly varying step sequence; the constant-step coefficients at ω = 1
   would not (first order), so a wrong ω formula fails.
 - On the moving cell, `extrapolation = "linear"` makes the whole step second order in τ (area,
-  self-convergence), and "lagged" (the paper's eqs 3.38a, 3.42) is first order.
+  actin mass, ρm and the vertices; self-convergence from a state past the start's transient), and
+  "lagged" (the paper's eqs 3.38a, 3.42) is first order.
 - Myosin is conserved to 1e-12 with variable steps; a resumed adaptive run equals an uninterrupted
   one to 1e-12; a failed step is retried smaller; the period-2 check works at variable steps.
 """
@@ -110,22 +111,60 @@ def test_variable_step_formula_is_second_order_for_the_actin_kinetics(disk, sche
     assert np.all(p[1:] > 1.8)
 
 
+def smooth_ladder(scene, dts, extrapolation, cells=300):
+    """End states (Level) of fixed-step sbdf2-newton runs of `scene`, one per τ in `dts`, each over
+    0.4 from the same state past the start's transient (t = 0.3, reached at τ = 5e-3)."""
+    from fvcell.simulation import ForceBalanceFlow, initial_stepper, make_setup
+
+    setup = make_setup(scene, cells=cells, scheme="sbdf2-newton", dt=5e-3)
+    st = initial_stepper(setup)
+    for _ in range(60):
+        st.step()
+    smooth, model = st.level, setup.params.model
+    ends = []
+    for dt in dts:
+        s = Stepper.start(setup.topo, smooth.points, smooth.rho_a, smooth.rho_m, model, dt,
+                          ForceBalanceFlow(setup.topo, model, setup.delta0), scheme="sbdf2-newton",
+                          extrapolation=extrapolation)
+        for _ in range(round(0.4 / dt)):
+            s.step()
+        ends.append(s.level)
+    return ends
+
+
 def test_linear_extrapolation_makes_the_moving_cell_second_order():
-    """Full model on the moving cell, 300 cells, sbdf2-stiff, fixed steps 8e-3 … 1e-3 to T = 0.4,
-    kinetics 10x slower (e = k3 = 50, k4 = 0.5) so these steps resolve the start's transient: the
-    area's self-convergence order tends to 2 with extrapolation "linear" (AB2 move, extrapolated
-    Γm; measured 1.66, 1.80) and to 1 with the paper's lagged motion and myosin coefficient
-    (1.25, 1.22; the second-order part still shows at these steps)."""
-    got, last = {}, {}
+    """Full model on the moving cell (paper-uniform, the paper's kinetics, 300 cells, sbdf2-newton):
+    fixed steps 2e-2 … 2.5e-3 from a state past the start's transient (`smooth_ladder`). The
+    self-convergence order of the area and of the actin mass is 2 with extrapolation "linear" (AB2
+    move, extrapolated Γm; measured 2.008, 2.004) and 1 with the paper's lagged motion and myosin
+    coefficient (0.998, 0.999); the AB2 weights halved give 1.06, 1.03. Started at t = 0 instead, the
+    same ladder mixes in the transient's error, which is not yet asymptotic at these steps
+    (rates ≈ 500, τλ ≥ 1): that is what made full runs look first order (README, tolerance
+    proportionality; `benchmarks/time_order.py`)."""
+    got = {}
     for ex in ("lagged", "linear"):
-        areas = [run("paper-uniform", cells=300, t_end=0.4, dt=dt, scheme="sbdf2-stiff", extrapolation=ex,
-                     e=50.0, k3=50.0, k4=0.5, figures=False).series["area"][-1] for dt in (8e-3, 4e-3, 2e-3, 1e-3)]
-        diffs = np.abs(np.diff(areas))
-        got[ex], last[ex] = orders(diffs), diffs[-1]
-        print(f"\n{ex}: area(0.4)", ", ".join(f"{a:.8f}" for a in areas), "orders", np.round(got[ex], 2))
-    assert got["linear"][-1] > 1.7 and got["linear"][-1] > got["linear"][0]
-    assert got["lagged"][-1] < 1.4
-    assert last["linear"] < last["lagged"] / 3
+        ends = [(lev.geom.volumes.sum(), lev.geom.volumes @ lev.rho_a)
+                for lev in smooth_ladder("paper-uniform", (2e-2, 1e-2, 5e-3, 2.5e-3), ex)]
+        diffs = np.abs(np.diff(np.array(ends), axis=0))
+        got[ex] = np.array([orders(diffs[:, 0]), orders(diffs[:, 1])])
+        print(f"\n{ex}: orders area", np.round(got[ex][0], 3), "actin mass", np.round(got[ex][1], 3))
+    assert np.all(np.abs(got["linear"] - 2) < 0.1)
+    assert np.all(np.abs(got["lagged"] - 1) < 0.1)
+
+
+def test_extrapolated_myosin_coefficient_keeps_myosin_second_order():
+    """The myosin diffusivity Γm(ρa) extrapolated to tⁿ⁺¹ (linear in log Γm) is what keeps ρm second
+    order where ρa moves (paper-polarized; in the uniform scene ρa is near its steady state and it
+    does not show): max|Δρm| between consecutive τ = 1e-2 … 1.25e-3 from a smooth state
+    (`smooth_ladder`) falls at orders 1.98, 1.95; with Γm frozen at ρaⁿ (the mesh still AB2) it was
+    1.44, 0.98. The vertices are second order with it (2.02, 2.14)."""
+    ends = smooth_ladder("paper-polarized", (1e-2, 5e-3, 2.5e-3, 1.25e-3), "linear")
+    dm = [np.max(np.abs(b.rho_m - a.rho_m)) for a, b in zip(ends, ends[1:])]
+    dx = [np.max(np.abs(b.points - a.points)) for a, b in zip(ends, ends[1:])]
+    print("\nrho_m changes", ", ".join(f"{d:.2e}" for d in dm), "orders", np.round(orders(dm), 3),
+          "| x orders", np.round(orders(dx), 3))
+    assert np.all(np.abs(orders(dm) - 2) < 0.15)
+    assert np.all(orders(dx) > 1.85)
 
 
 @pytest.fixture(scope="module")
