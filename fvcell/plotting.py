@@ -17,27 +17,34 @@ import numpy as np  # noqa: E402
 
 
 def _field(ax, points, tri, values, title, cmap="viridis"):
-    pc = PolyCollection(points[tri], array=values, cmap=cmap, edgecolors="none")
+    # antialiased=False: no seams between the triangles, and Agg draws them faster
+    pc = PolyCollection(points[tri], array=values, cmap=cmap, edgecolors="none", antialiased=False)
     ax.add_collection(pc)
-    ax.set_xlim(points[:, 0].min() - 0.05, points[:, 0].max() + 0.05)
-    ax.set_ylim(points[:, 1].min() - 0.05, points[:, 1].max() + 0.05)
-    ax.set_aspect("equal")
     ax.set_title(title, fontsize=9)
     ax.tick_params(labelsize=7)
     plt.colorbar(pc, ax=ax, shrink=0.8).ax.tick_params(labelsize=7)
 
 
 def field_figure(result, path=None):
+    """ρa, ρm, |β| (rows) at the snapshot times (columns), in one frame, so that the motion shows."""
     times = sorted(result.snapshots)
-    fig, axes = plt.subplots(3, len(times), figsize=(3.1 * len(times), 8.4), squeeze=False)
+    fig, axes = plt.subplots(3, len(times), figsize=(3.1 * len(times), 8.4), squeeze=False, sharex=True, sharey=True)
     for j, t in enumerate(times):
         pts, ra, rm, speed = result.snapshots[t]
         _field(axes[0, j], pts, result.triangles, ra, f"F-actin ρa, t = {t:.3g}")
         _field(axes[1, j], pts, result.triangles, rm, f"myosin ρm, t = {t:.3g}", cmap="magma")
         if speed is not None:
             _field(axes[2, j], pts, result.triangles, speed, f"speed |β|, t = {t:.3g}", cmap="plasma")
+    allp = np.concatenate([result.snapshots[t][0] for t in times])
+    axes[0, 0].set_xlim(allp[:, 0].min() - 0.05, allp[:, 0].max() + 0.05)
+    axes[0, 0].set_ylim(allp[:, 1].min() - 0.05, allp[:, 1].max() + 0.05)
+    for ax in axes.flat:
+        ax.set_aspect("equal")
+        ax.label_outer()
     fig.suptitle(f"{result.scene}: fields on the deformed mesh", fontsize=11)
-    return _finish(fig, path)
+    # fixed margins: tight_layout over 30 axes (panels and colour bars) took a third of the figure's time
+    fig.subplots_adjust(left=0.04, right=0.98, bottom=0.04, top=0.92, wspace=0.25, hspace=0.25)
+    return _finish(fig, path, tight=False)
 
 
 def mesh_figure(result, path=None):
@@ -79,9 +86,10 @@ def curves_figure(result, path=None):
     return _finish(fig, path)
 
 
-def _finish(fig, path):
+def _finish(fig, path, tight=True):
     """Save and close when a path is given (files); otherwise return the figure (notebooks)."""
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     if path is None:
         return fig
     fig.savefig(path, dpi=110)
