@@ -32,7 +32,9 @@ from .schemes import SCHEMES, first_step
 
 @dataclass(frozen=True)
 class Level:
-    """One time level: step number n, time tⁿ, vertices xⁿ (Nv, 2), geometry, ρaⁿ, ρmⁿ per cell."""
+    """One time level: step number n, time tⁿ, vertices xⁿ (Nv, 2), geometry, ρaⁿ, ρmⁿ per cell;
+    min_quality: the smallest shape quality of its cells when the step's mesh check computed it
+    (None: not computed, `simulation.row` computes it)."""
 
     n: int
     t: float
@@ -40,6 +42,7 @@ class Level:
     geom: Geometry
     rho_a: np.ndarray
     rho_m: np.ndarray
+    min_quality: float | None = None
 
 
 @dataclass(frozen=True)
@@ -214,7 +217,8 @@ class Stepper:
                                      "checkpoint does not hold")
                 move = (1 + omega / 2) * vel - (omega / 2) * h.vertex   # Adams–Bashforth 2
             pts = advance(lev.points, move, dt)
-            check_mesh(pts, self.topo.triangles, min_quality=self.min_quality, where=where, old_points=lev.points, dt=dt)
+            quality = check_mesh(pts, self.topo.triangles, min_quality=self.min_quality, where=where,
+                                 old_points=lev.points, dt=dt)
             g = geometry(self.topo, pts)
             self.mesh.set_geometry(pts, g)  # FiPy's mesh is at the new level from here on
             t0 = self._tick("geometry", t0)
@@ -243,7 +247,7 @@ class Stepper:
         change = None
         if h is not None and h.dt is not None:
             change = self._estimate(lev, h, omega, dt, g, pts, rho_a, rho_m, vel)
-        new = Level(n1, t1, pts, g, rho_a, rho_m)
+        new = Level(n1, t1, pts, g, rho_a, rho_m, quality)
         return Trial(new, History(V * lev.rho_a, V * lev.rho_m, Ra, V, vel, dt), dt, change)
 
     @staticmethod
