@@ -119,7 +119,7 @@ def row(level: Level, flow: Flow, model, triangles) -> dict:
     g = level.geom
     r = {"t": level.t, **integrals(g.volumes, g.centres, level.rho_a, level.rho_m, model.rho_tot)}
     r["max_speed"] = float(np.max(np.hypot(flow.vertex[:, 0], flow.vertex[:, 1])))
-    q = level.min_quality   # the step's mesh check computed it already
+    q = level.quality   # the step's mesh check computed it already
     r["min_quality"] = float(shape_quality(level.points, triangles).min()) if q is None else q
     r["net_force_x"], r["net_force_y"] = (float(v) for v in flow.net_force)
     r["net_torque"] = float(flow.net_torque)

@@ -33,8 +33,8 @@ from .schemes import SCHEMES, first_step
 @dataclass(frozen=True)
 class Level:
     """One time level: step number n, time tⁿ, vertices xⁿ (Nv, 2), geometry, ρaⁿ, ρmⁿ per cell;
-    min_quality: the smallest shape quality of its cells when the step's mesh check computed it
-    (None: not computed, `simulation.row` computes it)."""
+    quality: the smallest shape quality of its cells when the step's mesh check computed it (None:
+    not computed, `simulation.row` computes it)."""
 
     n: int
     t: float
@@ -42,7 +42,7 @@ class Level:
     geom: Geometry
     rho_a: np.ndarray
     rho_m: np.ndarray
-    min_quality: float | None = None
+    quality: float | None = None
 
 
 @dataclass(frozen=True)
