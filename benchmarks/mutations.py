@@ -327,7 +327,8 @@ def main(argv=None):
             print(f"baseline: returncode {baseline['returncode']} ({baseline['seconds']:.0f} s) {baseline['tail']}", flush=True)
         rows = check(muts, copy, tests, a.timeout, log=lambda s: print(s, flush=True))
     command = "nice -n 10 python benchmarks/mutations.py" + (f" --source {a.source}" if a.source != "worktree" else "") \
-        + (" --only " + " ".join(a.only) if a.only else "")
+        + (" --only " + " ".join(a.only) if a.only else "") + (" --tests " + " ".join(a.tests) if a.tests else "") \
+        + (f" --md {os.path.relpath(a.md, ROOT)}" if Path(a.md).resolve() != (ROOT / "docs" / "mutations.md") else "")
     ok = write_report(rows, baseline, label, tests, Path(a.md), Path(a.json), command, a.previous)
     print(f"wrote {a.md} and {a.json}: {'all caught' if ok else 'NOT all caught'}")
     return 0 if ok else 1
