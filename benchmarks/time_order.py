@@ -29,14 +29,14 @@ def ladder(mode, cells, scheme, extrapolation):
 
     setup = make_setup("paper-uniform", cells=cells, scheme=scheme, dt=2.5e-4, extrapolation=extrapolation)
     model = setup.params.model
+    st = initial_stepper(setup)
     if mode == "smooth":
-        st = initial_stepper(setup)
         while st.level.t < 0.3 - 1e-12:
             st.step()
-        start, span, grid, t_from = st.level, 0.7, 1e-2, 0.0
+        span, grid, t_from = 0.7, 1e-2, 0.0
     else:
-        st = initial_stepper(setup)
-        start, span, grid, t_from = st.level, 1.0, 2.5e-3, 0.5
+        span, grid, t_from = 1.0, 2.5e-3, 0.5
+    start = st.level
     out = []
     for dt in LADDERS[mode]:
         flow = ForceBalanceFlow(setup.topo, model, setup.delta0)
