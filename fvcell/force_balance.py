@@ -34,9 +34,9 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .parameters import LOADS  # noqa: F401
+from .geometry import stencil_matrix
 from .solvers import ViscousLU
 from .stress import (Operator, active_stress, consistent_geometry, loads, periphery,  # noqa: F401
                      rigid_modes, split_weights)
@@ -112,9 +112,7 @@ class ForceBalance:
         geom = self.mesh.geom
         beta = np.column_stack([np.asarray(b.value) for b in self.beta])
         load, force, torque = self.force.compute(geom)
-        topo = self.mesh.topo
-        P = sp.csr_matrix((self.stress.weights(geom), (topo.stencil_vertex, topo.stencil_cell)),
-                          shape=(topo.n_vertices, topo.n_cells))
+        P = stencil_matrix(self.mesh.topo, self.stress.weights(geom))
         s = self.solver
         return Velocity(beta, np.asarray(force, float), float(torque), np.asarray(s.multiplier, float), load,
                         float(s.residual), int(s.refinements), time.perf_counter() - t0, P @ beta)

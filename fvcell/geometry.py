@@ -108,6 +108,7 @@ class Pattern:
     interior face (slots gn_jump_r, gn_jump_l). C is shared by every Geometry: never modify it."""
 
     p_indptr: np.ndarray
+    p_indices: np.ndarray  # P's column (cell) per stencil entry: the stencil is sorted by (vertex, cell)
     g_face: np.ndarray
     g_k: np.ndarray
     g_side: np.ndarray
@@ -120,14 +121,20 @@ class Pattern:
 
 def _csr_pattern(rows, cols, n_rows, n_cols):
     """(slot of each (row, col) term, indices, indptr) of the CSR pattern they make (duplicates summed)."""
-    keys, slot = np.unique(rows * n_cols + cols, return_inverse=True)
+    keys, slot = np.unique(rows * n_cols + cols, return_inverse=True)  # int64: the keys pass 2³¹ at ~50k cells
     indptr = np.r_[0, np.cumsum(np.bincount(keys // n_cols, minlength=n_rows))]
-    return slot.ravel(), keys % n_cols, indptr
+    return slot.ravel(), _index(keys % n_cols), _index(indptr)
+
+
+def _index(a):
+    """An index array as scipy's CSR keeps it (int32 while it fits): a CSR built from int64 indices
+    scans and converts them on every construction (0.2 ms each at 5k cells, several a step)."""
+    return np.asarray(a, np.int32 if a.size == 0 or a.max() < np.iinfo(np.int32).max else np.int64)
 
 
 def _pattern(faces, left, right, sv, sc, nv, nc) -> Pattern:
     nf = len(faces)
-    p_indptr = np.r_[0, np.cumsum(np.bincount(sv, minlength=nv))]
+    p_indptr = _index(np.r_[0, np.cumsum(np.bincount(sv, minlength=nv))])
     fi = np.flatnonzero(right >= 0)
     face = np.r_[fi, fi]
     vert = np.r_[faces[fi, 0], faces[fi, 1]]
@@ -141,7 +148,7 @@ def _pattern(faces, left, right, sv, sc, nv, nc) -> Pattern:
     m = len(g_k)
     C = sp.csr_matrix((np.r_[np.ones(nf), -np.ones(len(fi))], (np.r_[left, right[fi]], np.r_[np.arange(nf), fi])),
                       shape=(nc, nf))
-    return Pattern(p_indptr, g_face, g_k, g_side, gt, (slot[:m], ind, ptr), slot[m:m + len(fi)], slot[m + len(fi):], C)
+    return Pattern(p_indptr, _index(sc), g_face, g_k, g_side, gt, (slot[:m], ind, ptr), slot[m:m + len(fi)], slot[m + len(fi):], C)
 
 
 def _stencil(tri, faces, right, nv):
@@ -232,7 +239,13 @@ def interpolation(topo: Topology, points, centres) -> sp.csr_matrix:
     the stencil's cell-centre values, weights 1/|x_c − x_v|²; exact for linear fields."""
     v, c = topo.stencil_vertex, topo.stencil_cell
     weights = plane_first_row(v, centres[c] - points[v], topo.n_vertices)[0]
-    return sp.csr_matrix((weights, c, topo.pattern.p_indptr), shape=(topo.n_vertices, topo.n_cells))
+    return stencil_matrix(topo, weights)
+
+
+def stencil_matrix(topo: Topology, weights) -> sp.csr_matrix:
+    """The (Nv × Nc) CSR matrix with `weights` at the stencil's (vertex, cell) entries, in stencil order."""
+    pat = topo.pattern
+    return sp.csr_matrix((weights, pat.p_indices, pat.p_indptr), shape=(topo.n_vertices, topo.n_cells))
 
 
 def geometry(topo: Topology, points) -> Geometry:

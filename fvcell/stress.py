@@ -22,7 +22,7 @@ from dataclasses import replace
 import numpy as np
 import scipy.sparse as sp
 
-from .geometry import plane_first_row
+from .geometry import plane_first_row, stencil_matrix
 from .parameters import LOADS
 
 
@@ -93,8 +93,7 @@ def _vertex_points(topo, geom):
 def consistent_geometry(topo, geom, delta):
     """`geom` with P (split at interface vertices, `split_weights`) and the face gradient Gn, Gt
     rebuilt from it (the formulas of `geometry.geometry`). Reference for tests and `solve_fipy`."""
-    P = sp.csr_matrix((split_weights(topo, geom, delta)[0], (topo.stencil_vertex, topo.stencil_cell)),
-                      shape=(topo.n_vertices, topo.n_cells))
+    P = stencil_matrix(topo, split_weights(topo, geom, delta)[0])
     fi, nf = np.flatnonzero(topo.interior), topo.n_faces
     pm = np.r_[np.ones(len(fi)), -np.ones(len(fi))]
     D = sp.csr_matrix((pm, (np.r_[fi, fi], np.r_[geom.b[fi], geom.a[fi]])), shape=(nf, topo.n_vertices))
