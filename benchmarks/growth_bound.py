@@ -5,7 +5,7 @@ run's steps, which of them the accuracy needs, and a candidate bound on the eige
     python benchmarks/growth_bound.py windows --ref runs/ref-2.5e-4 [--windows 0:4 0:3.6 3.3:3.6]
     fvcell run --rtol 1e-3 --dt-max 2e-2 --scheme sbdf2-newton --out runs/recipe   # fields every 100 steps
     python benchmarks/growth_bound.py spectrum runs/recipe
-    python benchmarks/growth_bound.py eigen --ref runs/ref-2.5e-4 [--rtols 1e-3 1e-4] [--factor 1]
+    python benchmarks/growth_bound.py eigen --ref runs/ref-2.5e-4 [--rtols 1e-3 1e-4] [--factor 1] [--estimate inverse]
 
 `windows`: the README's recipe (`--rtol 1e-3 --dt-max 2e-2 --scheme sbdf2-newton`, paper-uniform,
 4911 cells, T = 4) once per window lo:hi, with the bound applied only while lo ≤ t ≤ hi (0:4 is the
@@ -19,7 +19,9 @@ less the decay) against the three largest eigenvalues of the linearised actin ki
 and the G-actin pool (`eigenvalues`): the rate at which perturbations of the discrete state grow.
 
 `eigen`: the recipe at each rtol with the bound τ ≤ factor √rtol / λ on that eigenvalue λ instead
-(`eigen_limit`; ARPACK every step, so its wall time is not the bound's cost). Same report as `windows`.
+(`eigen_limit`; same report as `windows`). `--estimate arpack`: λ by ARPACK every step, so the wall
+time is not the bound's cost; `--estimate inverse`: λ by one warm-started inverse-iteration sweep a
+step (`InverseIteration`), its cost recorded and λ checked against ARPACK every 10 steps.
 
 `--rtols` runs each case at each tolerance. All three write into docs/performance/growth-bound.json
 (a case run again replaces its entry). The machine may be shared: the wall
@@ -109,14 +111,62 @@ def local_limit(lo, hi):
     return limit
 
 
-def eigen_limit(rtol, factor=1.0):
+def eigen_limit(rtol, factor=1.0, estimate=None, check_every=0, log=None):
     """The candidate bound: τ ≤ factor √rtol / λ, λ the largest eigenvalue of the linearised actin
-    kinetics (`eigenvalues`) when it is positive: the growing mode's relative error per step,
-    ~(τλ)², is then ~rtol. Computed afresh every step (ARPACK): slow, for the steps and errors only."""
+    kinetics when it is positive: the growing mode's relative error per step, ~(τλ)², is then ~rtol.
+    λ by ARPACK every step (`eigenvalues`: slow, for the steps and errors only), or by `estimate`
+    (an `InverseIteration`), then checked against ARPACK every `check_every` steps into `log`."""
     def limit(stepper):
-        lam = eigenvalues(stepper.level.geom, stepper.level.rho_a, stepper.model, k=1, tol=1e-3)[1][0]
+        lev = stepper.level
+        if estimate is None:
+            lam = eigenvalues(lev.geom, lev.rho_a, stepper.model, k=1, tol=1e-3)[1][0]
+        else:
+            lam = estimate(lev.geom, lev.rho_a, stepper.model)
+            if check_every and lev.n % check_every == 0:
+                exact = eigenvalues(lev.geom, lev.rho_a, stepper.model, k=1, tol=1e-3)[1][0]
+                log.append((float(lev.t), lam, exact))
         return factor * math.sqrt(rtol) / lam if lam > 0 else math.inf
     return limit
+
+
+class InverseIteration:
+    """A cheap running estimate of the largest eigenvalue λ of J (`eigenvalues`): per call, `sweeps`
+    steps of inverse iteration on σ − J, σ = largest local rate + 1, warm-started from the last
+    call's vector (cold: the indicator of the growing cells, and `cold` sweeps), each a
+    Jacobi-BiCGSTAB solve of V(σ − J) (sparse plus the pool's rank one, as the transport's solver
+    does) to `rtol`; λ is the Rayleigh quotient vᵀVJv / vᵀVv. `seconds`, `solves`: its cost."""
+
+    def __init__(self, sweeps=1, cold=8, rtol=1e-3):
+        self.v, self.sweeps, self.cold, self.rtol = None, sweeps, cold, rtol
+        self.seconds, self.solves = 0.0, 0
+
+    def __call__(self, g, rho_a, m):
+        import scipy.sparse as sp
+
+        from fvcell.kinetics import newton_rate, rho_cyt
+        from fvcell.schemes import feedback
+        from fvcell.solvers import jacobi_bicgstab
+        from fvcell.terms import diffusion_matrix
+
+        t0 = time.perf_counter()
+        V = g.volumes
+        rate = newton_rate(rho_a, rho_cyt(V @ rho_a, V.sum(), m.rho_tot), m) - m.e
+        if rate.max() <= 0:
+            self.seconds += time.perf_counter() - t0
+            return float(rate.max())
+        K = diffusion_matrix(g, np.full(len(g.lengths), m.d))
+        a = V * feedback(rho_a, m) / V.sum()  # V J = K + V diag(rate) − a Vᵀ
+        sigma = float(rate.max()) + 1.0
+        L = (sp.diags(V * (sigma - rate)) - K).tocsr()  # V(σ − J) = L + a Vᵀ
+        v, n = (self.v, self.sweeps) if self.v is not None and len(self.v) == len(V) else ((rate > 0) * 1.0, self.cold)
+        for _ in range(n):
+            w, _lu = jacobi_bicgstab(L, V * v, self.rtol, "eigenvalue estimate", x0=v, rank_one=(a, V))
+            v = w / np.sqrt(w @ (V * w))
+            self.solves += 1
+        self.v = v
+        lam = float(v @ (K @ v) + v @ (V * rate * v) - (v @ a) * (V @ v))  # vᵀVJv, vᵀVv = 1
+        self.seconds += time.perf_counter() - t0
+        return lam
 
 
 def eigenvalues(g, rho_a, m, k=3, tol=0.0):
@@ -190,6 +240,8 @@ def main(argv=None):
     w.add_argument("--windows", nargs="+", default=["0:4", "0:3.6", "3.3:3.6"], help="lo:hi, the bound's window in t")
     e = sub.add_parser("eigen", help="the recipe with the candidate bound on the eigenvalue")
     e.add_argument("--factor", type=float, default=1.0)
+    e.add_argument("--estimate", choices=["arpack", "inverse"], default="arpack",
+                   help="λ by ARPACK every step, or by warm-started inverse iteration (checked against ARPACK every 10 steps)")
     for p in (w, e):
         p.add_argument("--rtols", nargs="+", type=float, default=[1e-3])
     sp_ = sub.add_parser("spectrum", help="local rate against the eigenvalues of the linearised kinetics, per frame")
@@ -218,16 +270,25 @@ def main(argv=None):
     out["reference"] = json.loads((Path(a.ref) / "run.json").read_text()).get("command")
     key = "runs" if a.cmd == "windows" else "eigen"
     cases = ([(w, local_limit(*(float(x) for x in w.split(":"))), rt) for rt in a.rtols for w in a.windows]
-             if a.cmd == "windows" else [(None, eigen_limit(rt, a.factor), rt) for rt in a.rtols])
+             if a.cmd == "windows" else [(None, None, rt) for rt in a.rtols])
     for w, limit, rtol in cases:
+        if a.cmd == "eigen":
+            est, checks = (InverseIteration(), []) if a.estimate == "inverse" else (None, None)
+            limit = eigen_limit(rtol, a.factor, est, 10, checks)
         r = run(ref, limit, rtol)
         if w is not None:
             r["window"] = [float(x) for x in w.split(":")]
             label = f"bound in [{w.replace(':', ', ')}], rtol {rtol:g}"
         else:
-            r["factor"] = a.factor
-            label = f"eigenvalue bound, factor {a.factor:g}, rtol {rtol:g}"
-        same = (lambda q: (q.get("window"), q.get("factor"), q["rtol"]))
+            r["factor"], r["estimate"] = a.factor, a.estimate
+            label = f"eigenvalue bound ({a.estimate}), factor {a.factor:g}, rtol {rtol:g}"
+            if est is not None:
+                ratio = [c[1] / c[2] for c in checks if c[2] > 1.0]
+                r["estimate_cost"] = dict(seconds=est.seconds, solves=est.solves)
+                r["estimate_checks"] = dict(t_lam_arpack=checks, ratio_where_arpack_above_1=[min(ratio), max(ratio)] if ratio else None)
+                print(f"   estimate: {est.solves} solves, {est.seconds:.1f} s in all; against ARPACK (every 10 steps, "
+                      f"where λ > 1) ratio {r['estimate_checks']['ratio_where_arpack_above_1']}", flush=True)
+        same = (lambda q: (q.get("window"), q.get("factor"), q.get("estimate", "arpack"), q["rtol"]))
         out[key] = [q for q in out.get(key, []) if same(q) != same(r)] + [r]  # a rerun replaces its case
         report(label, r)
         save()
