@@ -66,15 +66,13 @@ def run(ref, limit, rtol=1e-3):
     def advance(stepper, controller, stops):
         lev = stepper.level
         cap = limit(stepper)
-        adaptive.GROWTH_STEP = math.inf
-        dt_next = controller.dt_next
-        controller.dt_next = min(dt_next, cap)  # what the bound's `limit` does in Controller.next_step
+        controller.dt_next = min(controller.dt_next, cap)  # what the bound's `limit` does in Controller.next_step
         new = orig(stepper, controller, stops)
         dt = new.t - lev.t
         steps.append((new.t, dt, bool(dt >= 0.999 * cap), growing(stepper)))
         return new
 
-    adaptive.advance = advance
+    adaptive.advance, adaptive.GROWTH_STEP = advance, math.inf  # the code's own bound off: `limit` replaces it
     try:
         t0 = time.perf_counter()
         res = fvcell.run("paper-uniform", rtol=rtol, dt_max=2e-2, scheme="sbdf2-newton", figures=False)
