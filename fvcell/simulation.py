@@ -21,15 +21,22 @@ from .geometry import Topology
 from .mesh import DiskMesh, disk_mesh, shape_quality
 from .parameters import Parameters
 from .scenes import get_scene
+from .solvers import RTOL, ViscousLU, solve_tolerances
 from .stepper import Flow, Level, StepFailure, Stepper
 
 
 RESIDUAL_LIMIT = 1e-8  # relative residual of the force balance beyond which a solve counts as failed
 
 
-def force_balance_error(v, level):
+def residual_limit(tolerance: float) -> float:
+    """The failure threshold for a viscous solve to relative residual `tolerance`: RESIDUAL_LIMIT, or
+    100x the tolerance when that is looser (an adaptive run's tied tolerance, `solvers.solve_tolerances`)."""
+    return max(RESIDUAL_LIMIT, 100.0 * tolerance)
+
+
+def force_balance_error(v, level, limit=RESIDUAL_LIMIT):
     return FloatingPointError(f"force-balance solve did not converge (relative residual {v.residual:.2e} > "
-                              f"{RESIDUAL_LIMIT:g}) at step {level.n}, t = {level.t:.6g}")
+                              f"{limit:g}) at step {level.n}, t = {level.t:.6g}")
 
 
 class RunError(RuntimeError):
@@ -76,17 +83,20 @@ def setup_from_checkpoint(data: dict, meta: dict, **overrides) -> Setup:
 @dataclass
 class ForceBalanceFlow:
     """The flow of the paper: β from the force balance on the current mesh and state (eq 3.38c),
-    δ the material label (D4) or the current radius."""
+    δ the material label (D4) or the current radius; the viscous solve to relative residual
+    `tolerance` (`solvers.ViscousLU`; a solve whose residual exceeds `residual_limit` of it fails)."""
 
     topo: Topology
     model: object
     delta0: np.ndarray
+    tolerance: float = RTOL
     last: object = None
     balance: force_balance.ForceBalance | None = None
 
     def attach(self, mesh):
         """Write the force balance on the stepper's mesh (once per run)."""
-        self.balance = force_balance.ForceBalance(mesh, self.model, self.delta0)
+        solver = ViscousLU(rigid=self.model.xi == 0, tolerance=self.tolerance)
+        self.balance = force_balance.ForceBalance(mesh, self.model, self.delta0, solver=solver)
 
     def delta(self, level: Level) -> np.ndarray:
         if self.model.periphery == "material":
@@ -97,8 +107,9 @@ class ForceBalanceFlow:
         if self.balance is None or self.balance.mesh.geom is not level.geom:
             raise RuntimeError("ForceBalanceFlow: not attached to a mesh at this level (give it to a Stepper)")
         v = self.balance.solve(level.rho_a, level.rho_m, self.delta(level), t=level.t)
-        if not (v.residual <= RESIDUAL_LIMIT) or not np.all(np.isfinite(v.beta)):
-            raise force_balance_error(v, level)
+        limit = residual_limit(self.tolerance)
+        if not (v.residual <= limit) or not np.all(np.isfinite(v.beta)):
+            raise force_balance_error(v, level, limit)
         self.last = v
         return Flow(beta=v.beta, vertex=v.vertex, net_force=tuple(v.net_force), net_torque=v.net_torque)
 
@@ -109,9 +120,17 @@ def initial_stepper(setup: Setup) -> Stepper:
     c = setup.disk.points[setup.topo.triangles].mean(1)
     ra = setup.scene.rho_a0(c[:, 0], c[:, 1], p.initial)
     rm = setup.scene.rho_m0(c[:, 0], c[:, 1], p.initial)
-    flow = ForceBalanceFlow(setup.topo, p.model, setup.delta0)
-    return Stepper.start(setup.topo, setup.disk.points, ra, rm, p.model, p.numerics.dt, flow,
-                         scheme=p.numerics.scheme, extrapolation=p.numerics.explicit_order)
+    flow, kw = _flow_and_options(setup)
+    return Stepper.start(setup.topo, setup.disk.points, ra, rm, p.model, p.numerics.dt, flow, **kw)
+
+
+def _flow_and_options(setup: Setup):
+    """The run's force-balance flow and the Stepper options of its numerics: scheme, extrapolation
+    and the solve tolerances tied to its rtol (`solvers.solve_tolerances`)."""
+    num = setup.params.numerics
+    viscous, transport = solve_tolerances(num.rtol)
+    flow = ForceBalanceFlow(setup.topo, setup.params.model, setup.delta0, tolerance=viscous)
+    return flow, dict(scheme=num.scheme, extrapolation=num.explicit_order, transport_tolerance=transport)
 
 
 def row(level: Level, flow: Flow, model, triangles) -> dict:
@@ -247,9 +266,8 @@ def _run_loop(setup, out, resume, progress, figures, command, changed, data) -> 
 
     p = setup.params
     num = p.numerics
-    kw = dict(scheme=num.scheme, extrapolation=num.explicit_order)
     if resume is not None:
-        flow = ForceBalanceFlow(setup.topo, p.model, setup.delta0)
+        flow, kw = _flow_and_options(setup)
         stepper = Stepper.restore(setup.topo, data, p.model, num.dt, flow, **kw)
     else:
         stepper = initial_stepper(setup)
@@ -330,8 +348,13 @@ def _run_loop(setup, out, resume, progress, figures, command, changed, data) -> 
 def stepping(stepper, control, n0, t) -> dict:
     """What run.json says of the steps: how many this segment took, and for an adaptive run the
     controller's counts (accepted, rejected for accuracy, failed and retried) and the median and
-    mean step of the series' times `t`."""
+    mean step of the series' times `t`; `solves`: the linear solves' tolerances and the viscous
+    factor's counts (factorisations, reuses) over the segment."""
     d = {"steps": int(stepper.level.n - n0), "adaptive": control is not None}
+    balance = getattr(stepper.flow, "balance", None)
+    if balance is not None:
+        d["solves"] = {"viscous_rtol": balance.solver.tolerance, "transport_rtol": stepper.transport_tolerance,
+                       **balance.solver.stats}
     if control is not None:
         d.update(control.stats())
         if len(t) > 1:

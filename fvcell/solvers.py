@@ -3,13 +3,15 @@
 - `JacobiBiCGSTAB`: transport, (c0 V/τ − K + …) ρ = b. The mass term dominates the diagonal at the
   paper's τ, so Jacobi-preconditioned BiCGSTAB from FiPy's initial guess (the variable's value)
   converges in a few dozen mat-vecs (4 ms at 5k cells against 40–70 ms for a sparse LU of this
-  13-entries-a-row operator) to TRANSPORT_RTOL; it falls back to LU if it does not get there. The
+  13-entries-a-row operator) to its tolerance (TRANSPORT_RTOL, or tied to an adaptive run's rtol by
+  `solve_tolerances`); it falls back to LU if it does not get there. The
   solution is then balanced (`balance`): the sum of the equations over all cells, the discrete
   global balance of mass, holds to round-off whatever the tolerance.
 - `RankOneBiCGSTAB`: the same plus the rank-one G-actin coupling of `terms.NonlocalCouplingTerm`,
   applied in the mat-vec.
 - `ViscousLU`: the coupled force balance `eq_x & eq_y` (eqs 2.4a, 3.26–3.28), rigid modes (D2):
-  a kept SuperLU factor preconditioning GMRES across steps, to relative residual RTOL = 1e-10.
+  a kept SuperLU factor preconditioning GMRES across steps, to relative residual RTOL = 1e-10 (or
+  tied to an adaptive run's rtol, `solve_tolerances`).
 
 They share one matrix class, FiPy's scipy matrix with two shortcuts that FiPy's own add in
 `_BinaryTerm`/`_CoupledBinaryTerm` assembly allows: zeroing a cached matrix drops it instead of
@@ -51,12 +53,34 @@ REFACTOR_AFTER = 4  # a kept factor whose solve needed more iterations than this
 # meshes (34–49 iterations at 20k), for a change of ρ ~1e-12 relative, 1e7 below the discretisation
 # error. What the floor bought, conservation of myosin to 1e-15, `balance` restores exactly.
 TRANSPORT_RTOL = 1e-12
+# Tied to the step controller's tolerance (issue 13): an adaptive run at rtol solves the force
+# balance to VISCOUS_PER_RTOL·rtol and the transport to TRANSPORT_PER_RTOL·rtol, never tighter than
+# RTOL and TRANSPORT_RTOL (`solve_tolerances`), so fixed steps and rtol <= 1e-6 solve as before. Why:
+# a relative residual of 1e-4·rtol leaves the solves' share of the error at ~1e-4 of what the
+# controller allows. Measured on the paper's adaptive run (rtol 1e-3, 976 steps either way): the
+# series moves by 7e-9 in area and 3.3e-7 in actin mass against 1.1e-5 and 1.1e-3 from the τ =
+# 2.5e-4 reference, and the viscous GMRES takes 0–1 iterations a step where it took 1–4.
+VISCOUS_PER_RTOL = 1e-4
+TRANSPORT_PER_RTOL = 1e-6
 EXTRAPOLATE = 2  # warm start: the polynomial of this degree through the last solutions (0: the last one)
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
 
 class SolveError(RuntimeError):
     """A linear solve failed or returned non-finite values."""
+
+
+def solve_tolerances(rtol: float) -> tuple[float, float]:
+    """(viscous, transport) relative-residual tolerances of the linear solves for a run whose step
+    controller works to `rtol` (0: fixed steps): max(RTOL, VISCOUS_PER_RTOL·rtol) and
+    max(TRANSPORT_RTOL, TRANSPORT_PER_RTOL·rtol).
+
+    >>> solve_tolerances(0.0) == (RTOL, TRANSPORT_RTOL), solve_tolerances(1e-6) == (RTOL, TRANSPORT_RTOL)
+    (True, True)
+    >>> [f"{t:.0e}" for t in solve_tolerances(1e-3)]
+    ['1e-07', '1e-09']
+    """
+    return max(RTOL, VISCOUS_PER_RTOL * rtol), max(TRANSPORT_RTOL, TRANSPORT_PER_RTOL * rtol)
 
 
 _EMPTY: dict = {}
@@ -274,7 +298,7 @@ def _block_gmres(apply, prec, B, X0, thr, maxit):
 class ViscousLU(_FvSolver):
     """The force balance as FiPy assembles it, L β = b with L = −K (−ξV): SuperLU of K̂, kept and
     reused while the mesh moves as the preconditioner of GMRES (`_block_gmres`, both right-hand
-    sides at once) to a relative residual of RTOL per right-hand side, from the last three
+    sides at once) to a relative residual of `tolerance` (default RTOL) per right-hand side, from the last three
     solutions extrapolated quadratically (EXTRAPOLATE; in the solve's `time` when the caller sets
     it before solving, as `force_balance.ForceBalance.solve` does; refactorised when a solve needs more than
     REFACTOR_AFTER iterations, or does not converge in MAX_KRYLOV). A factor costs ~60 triangular
@@ -296,8 +320,8 @@ class ViscousLU(_FvSolver):
     one give bitwise-identical results from then on).
     """
 
-    def __init__(self, rigid=True):
-        super().__init__(tolerance=RTOL)
+    def __init__(self, rigid=True, tolerance=RTOL):
+        super().__init__(tolerance=tolerance)
         self.rigid = rigid
         self.stats = {"factorisations": 0, "reused": 0}
         self.reset()
@@ -312,7 +336,7 @@ class ViscousLU(_FvSolver):
         self.multiplier, self.residual, self.refinements = np.zeros(3), np.nan, 0
 
     def _factor_solve(self, L, pins, rhs, kind):
-        """Solve L̂ X = rhs (2Nc, k) to relative residual RTOL per column, L̂ = L − Σ_pins e eᵀ
+        """Solve L̂ X = rhs (2Nc, k) to relative residual `tolerance` per column, L̂ = L − Σ_pins e eᵀ
         (L̂ = −K̂, in FiPy's sign): GMRES preconditioned by the kept factor of the same kind, from
         the extrapolated previous solutions of that kind (warm start), else factorise L̂ afresh and
         start from its direct solve. L̂ is formed only
@@ -323,7 +347,7 @@ class ViscousLU(_FvSolver):
             Y[pins] -= X[pins]
             return Y
 
-        thr = RTOL * np.linalg.norm(rhs, axis=0)
+        thr = self.tolerance * np.linalg.norm(rhs, axis=0)
         if self.lu is not None and self.lu[0] == kind:
             x0 = self._guess(rhs, kind)
             X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, x0, thr, MAX_KRYLOV)

@@ -28,6 +28,7 @@ from .geometry import Geometry, Topology, geometry
 from .kinetics import myosin_diffusivity
 from .motion import advance, check_mesh, vertex_velocity
 from .schemes import SCHEMES, first_step
+from .solvers import TRANSPORT_RTOL
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,8 @@ class Stepper:
     always BE, eq 3.39–3.40; later steps take the step ratio ω into the coefficients,
     `Scheme.at`); dt: the fixed step of `step()`; extrapolation: "lagged" (eqs 3.38a, 3.42) or
     "linear" (`fvcell.parameters.Numerics`); mesh: the FVMesh at the current level (built from
-    `level` if None); transport: the FiPy equations of both species on it (written at construction).
+    `level` if None); transport: the FiPy equations of both species on it (written at construction),
+    solved to relative residual `transport_tolerance` (`solvers.solve_tolerances`).
 
     `step(dt)` = `accept(attempt(dt))`; a step controller (`fvcell.adaptive`) calls `attempt`, reads
     the trial's error estimate, then `accept`s it or `reject()`s it and tries a smaller step.
@@ -129,6 +131,7 @@ class Stepper:
     period2_bound: float = 1e-2
     period2_steps: int = 20
     extrapolation: str = "lagged"
+    transport_tolerance: float = TRANSPORT_RTOL
     timings: dict = field(default_factory=dict)
     _flow_cache: Flow | None = None
     _history: History | None = None  # level n−1
@@ -149,7 +152,8 @@ class Stepper:
         if self.mesh.geom is not self.level.geom:
             self.mesh.set_geometry(self.level.points, self.level.geom)
         if self.transport is None:
-            self.transport = transport.Transport(self.mesh, self.model, SCHEMES[self.scheme].implicit)
+            self.transport = transport.Transport(self.mesh, self.model, SCHEMES[self.scheme].implicit,
+                                                 rtol=self.transport_tolerance)
         if hasattr(self.flow, "attach"):
             self.flow.attach(self.mesh)
 
