@@ -60,13 +60,14 @@ def run(ref, limit, rtol=1e-3):
     allowed from the stepper's level; math.inf for none), against the reference series `ref`."""
     import fvcell
     import fvcell.adaptive as adaptive
+    import fvcell.growth as growth
 
-    steps, orig, bound = [], adaptive.advance, adaptive.GROWTH_STEP
+    steps, orig, bound = [], adaptive.advance, growth.step_limit
+    growth.step_limit = lambda lam, rtol: math.inf  # the bound in the code, off: `limit` replaces it
 
     def advance(stepper, controller, stops):
         lev = stepper.level
         cap = limit(stepper)
-        adaptive.GROWTH_STEP = math.inf
         dt_next = controller.dt_next
         controller.dt_next = min(dt_next, cap)  # what the bound's `limit` does in Controller.next_step
         new = orig(stepper, controller, stops)
@@ -80,7 +81,7 @@ def run(ref, limit, rtol=1e-3):
         res = fvcell.run("paper-uniform", rtol=rtol, dt_max=2e-2, scheme="sbdf2-newton", figures=False)
         wall = time.perf_counter() - t0
     finally:
-        adaptive.advance, adaptive.GROWTH_STEP = orig, bound
+        adaptive.advance, growth.step_limit = orig, bound
     s = res.series
     t = np.asarray(s["t"])
     dev = {q: np.abs(np.asarray(s[q]) / np.interp(t, ref["t"], ref[q]) - 1) for q in ("area", "actin_mass")}
@@ -97,10 +98,12 @@ def run(ref, limit, rtol=1e-3):
                 peak=[float(s["t"][k]), float(s["area"][k])], phases=phases)
 
 
+GROWTH_STEP = 1.0  # the former bound: τ g'ρcyt ≤ GROWTH_STEP
+
+
 def local_limit(lo, hi):
-    """The code's bound, GROWTH_STEP / (largest local feedback rate g'ρcyt of the growing cells),
+    """The former bound, GROWTH_STEP / (largest local feedback rate g'ρcyt of the growing cells),
     applied only while lo ≤ t ≤ hi."""
-    from fvcell.adaptive import GROWTH_STEP
     from fvcell.kinetics import growth_rate, rho_cyt
 
     def limit(stepper):

@@ -21,15 +21,15 @@ bound 2 keeps variable-step 2-SBDF zero-stable (it is for ratios below 1 + √2)
 rejections in a row stop the run. Steps land exactly on `stops` (output times and T), shortening
 the step (to no less than half, so ratios stay near 1) before a stop.
 
-One more bound, for a physical instability that no error estimate sees. Where a cell is on the
-unstable middle branch of the bistable actin kinetics (the feedback g'(ρa)ρcyt beats the decay e),
-its perturbations grow at g'ρcyt − e, the feedback taken explicitly and the decay implicitly; a
-step with τ g'ρcyt ≳ 1 gets that growth wrong and, as 2-SBDF damps a growing mode once τμ > 4,
-can hold the cell on the middle branch. No estimate of the numerical solution's smoothness sees
-it: at 1000 cells and rtol = 1e-3 the unbounded controller took τ = 0.1 through t ≈ 3.3 and the
-periphery's switch to its low state never came (area at T = 4 +1.2 % off). So every step is at
-most GROWTH_STEP / μ, μ the feedback rate of the growing cells (`kinetics.growth_rate`; zero when
-no cell grows, so the bound costs nothing away from the switch and the start).
+One more bound, for a physical instability that no error estimate sees. Where cells sit on the
+unstable middle branch of the bistable actin kinetics, perturbations grow, and a step that
+integrates their growth wrongly moves the periphery's switch; their size is far below any tolerance
+until the switch comes, so no estimate of the solution's smoothness sees it (at 1000 cells and
+rtol = 1e-3 the unbounded controller took τ = 0.1 through t ≈ 3.3 and the switch never came: area at
+T = 4 +1.2 % off). So every step is at most √rtol / λ, λ the growth rate of those perturbations, the
+largest eigenvalue of the linearised actin kinetics (`fvcell.growth`; no bound when it is ≤ 0).
+It replaces a bound on the largest local rate g'ρcyt (τ g'ρcyt ≤ 1), which also held ~290 steps of
+the paper's run on a stationary front that does not grow (benchmarks/growth_bound.py).
 
 The first step (backward Euler, no history, so no estimate) is τ0 = min(dt, dt_max, √rtol / λ),
 λ = e + k3 + k4 the largest rate of the actin kinetics (eq 3.1b): its error (τ0 λ)²/2 relative is
@@ -63,7 +63,6 @@ DT_MIN = 1e-10       # a step below this (not landing on a stop) stops the run: 
 #                      (the fastest rates are ~1e3); seen when the cell collapses (η1 = 0.4: τ → 1e-16 near t = 3.03)
 ERR_FLOOR = 1e-10    # an estimate of exactly 0 (a stationary state) grows the step by RATIO[1]
 FLOOR = 1e-2         # values below this fraction of a field's largest count as that fraction
-GROWTH_STEP = 1.0    # τ g'ρcyt at most this where the kinetics grow
 
 
 class StepSizeError(RuntimeError):
@@ -94,6 +93,13 @@ class Controller:
     in_a_row: int = 0
     dt_min_taken: float = math.inf
     dt_max_taken: float = 0.0
+    growth: object = None  # fvcell.growth.GrowthMode: the growth-rate estimate's vector (state, not a statistic)
+
+    def __post_init__(self):
+        from .growth import GrowthMode
+
+        if not isinstance(self.growth, GrowthMode):
+            self.growth = GrowthMode(self.growth)
 
     @classmethod
     def start(cls, numerics, model) -> "Controller":
@@ -155,32 +161,34 @@ class Controller:
                                 f"error {err:.3g} of the tolerance): no step meets rtol = {self.rtol:g}")
 
     def stats(self) -> dict:
-        d = asdict(self)
+        d = {k: v for k, v in asdict(self).items() if k != "growth"}
         for k in ("dt_min_taken", "dt_max_taken"):
             d[k] = None if not math.isfinite(d[k]) or d[k] == 0 else d[k]
         return d
 
     def state(self) -> dict:
-        """The controller's state as floats (for the checkpoint); `from_state` inverts it."""
-        return {k: float(v) for k, v in self.stats().items() if v is not None}
+        """The controller's state as floats, and the growth estimate's vector (for the checkpoint);
+        `from_state` inverts it."""
+        d = {k: float(v) for k, v in self.stats().items() if v is not None}
+        d["growth"] = np.zeros(0) if self.growth.v is None else self.growth.v
+        return d
 
     @classmethod
     def from_state(cls, state: dict) -> "Controller":
         ints = ("accepted", "rejected", "failed", "in_a_row")
-        kw = {k: (int(v) if k in ints else bool(v) if k == "after_reject" else float(v)) for k, v in state.items()}
+        kw = {k: (np.asarray(v, float) if k == "growth" else int(v) if k in ints else bool(v) if k == "after_reject"
+                  else float(v)) for k, v in state.items()}
         return cls(**kw)
 
 
 def advance(stepper, controller: Controller, stops) -> object:
     """Take one accepted step of `stepper` under `controller`, landing on `stops`; returns the level.
     Raises StepFailure (from the stepper, the last good level kept) when the controller gives up."""
-    from .kinetics import growth_rate, rho_cyt
+    from .growth import step_limit
     from .stepper import StepFailure
 
-    lev, m = stepper.level, stepper.model
-    V = lev.geom.volumes
-    mu = growth_rate(lev.rho_a, rho_cyt(V @ lev.rho_a, V.sum(), m.rho_tot), m)
-    limit = GROWTH_STEP / mu if mu > 0 else math.inf
+    lev = stepper.level
+    limit = step_limit(controller.growth.rate(lev.geom, lev.rho_a, stepper.model), controller.rtol)
     while True:
         dt, t_new = controller.next_step(lev.t, stops, limit)
         where = f" at step {lev.n + 1}, t = {lev.t + dt:.6g}"

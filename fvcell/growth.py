@@ -1,0 +1,87 @@
+"""The growth rate the step controller bounds: the largest eigenvalue λ of the linearised actin kinetics.
+
+Where cells sit on the unstable middle branch of the bistable actin kinetics (eq 3.1b), small
+perturbations of ρa grow, and the switch of the periphery that they lead to comes late or early
+when a step integrates their growth wrongly. No error estimate of the solution's smoothness sees
+that (the perturbations are far below the tolerance until they are not), so `fvcell.adaptive`
+bounds the step by their growth rate, τ ≤ √rtol / λ: the growing mode's relative error per 2-SBDF
+step, ~(τλ)², is then ~rtol. λ is the largest eigenvalue of
+
+    J = V⁻¹ K_d + diag(g'(ρa) ρcyt − e) − g(ρa) Vᵀ / |Ω|          (eqs 2.4c, 3.1b; mesh motion left out)
+
+(diffusion, the local feedback and decay, and the well-mixed G-actin pool), not the largest local
+rate g'ρcyt − e: on the stationary front that the switch leaves (~640 cells at r = 0.70–0.82 in the
+paper's run) the local rate is 193 but λ ≈ 0, and before the switch λ = 7–18 where the local rate is
+9–24 (benchmarks/growth_bound.py, docs/performance/growth-bound.json).
+
+`GrowthMode` estimates λ cheaply: per call one step of inverse iteration on σ − J, σ = the largest
+local rate + 1 (above the spectrum), warm-started from the last call's vector (the state moves
+little from step to step; cold: the indicator of the growing cells, COLD sweeps), each a
+Jacobi-BiCGSTAB solve of V(σ − J) (sparse plus the pool's rank one), and the Rayleigh quotient. No
+cell grows: λ ≤ the largest local rate < 0, returned as is. Against ARPACK along the paper's run:
+within 1–3 % for λ = 5–124, lower only where λ < 2. The vector is controller state (checkpoint).
+
+>>> import numpy as np
+>>> from fvcell.geometry import Topology, geometry
+>>> from fvcell.mesh import disk_mesh
+>>> from fvcell.parameters import Model
+>>> m = Model()
+>>> d = disk_mesh(2000); g = geometry(Topology.from_triangles(d.triangles), d.points)
+>>> rho = 0.95 * np.ones(len(g.volumes))  # uniform, on the middle branch (g'ρcyt > e)
+>>> mode = GrowthMode()
+>>> lam = mode.rate(g, rho, m)          # a cold start
+>>> exact = local_rates(g, rho, m)[0] - m.d * 1.8412**2   # the first non-radial Neumann mode, j'₁₁ = 1.8412
+>>> round(float(exact), 2), bool(abs(lam - exact) < 0.01 * exact)   # the radial mode (j'₀₁ = 3.8317) is 80.8
+(85.27, True)
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+COLD = 8          # sweeps of a cold start
+SOLVE_RTOL = 1e-3  # each sweep's solve: λ is a Rayleigh quotient, second order in the vector's error
+
+
+def local_rates(g, rho_a, model) -> np.ndarray:
+    """g'(ρa) ρcyt − e per cell (1/time): the local growth rate of the actin kinetics at fixed ρcyt."""
+    from .kinetics import newton_rate, rho_cyt
+
+    V = g.volumes
+    return newton_rate(rho_a, rho_cyt(V @ rho_a, V.sum(), model.rho_tot), model) - model.e
+
+
+def step_limit(lam: float, rtol: float) -> float:
+    """The largest step the growth allows: √rtol / λ for λ > 0, else none (inf)."""
+    return math.sqrt(rtol) / lam if lam > 0 else math.inf
+
+
+class GrowthMode:
+    """A running estimate of λ (module docstring); `v` the last eigenvector estimate (V-normalised)."""
+
+    def __init__(self, v=None):
+        self.v = None if v is None or np.size(v) == 0 else np.asarray(v, float)
+
+    def rate(self, g, rho_a, model) -> float:
+        """λ for the state ρa on the geometry g (updates the kept vector)."""
+        import scipy.sparse as sp
+
+        from .schemes import feedback
+        from .solvers import jacobi_bicgstab
+        from .terms import diffusion_matrix
+
+        V = g.volumes
+        rate = local_rates(g, rho_a, model)
+        if rate.max() <= 0:
+            return float(rate.max())
+        K = diffusion_matrix(g, np.full(len(g.lengths), model.d))
+        a = V * feedback(rho_a, model) / V.sum()  # V J = K + V diag(rate) − a Vᵀ
+        L = (sp.diags(V * (float(rate.max()) + 1.0 - rate)) - K).tocsr()  # V(σ − J) = L + a Vᵀ
+        cold = self.v is None or len(self.v) != len(V)
+        v = (rate > 0) * 1.0 if cold else self.v
+        for _ in range(COLD if cold else 1):
+            w = jacobi_bicgstab(L, V * v, SOLVE_RTOL, "growth-rate estimate", x0=v, rank_one=(a, V))[0]
+            v = w / np.sqrt(w @ (V * w))
+        self.v = v
+        return float(v @ (K @ v) + v @ (V * rate * v) - (v @ a) * (V @ v))  # vᵀVJv with vᵀVv = 1
