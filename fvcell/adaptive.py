@@ -93,7 +93,7 @@ class Controller:
     in_a_row: int = 0
     dt_min_taken: float = math.inf
     dt_max_taken: float = 0.0
-    growth: object = None  # fvcell.growth.GrowthMode: the growth-rate estimate's vector (state, not a statistic)
+    growth: object = None  # fvcell.growth.GrowthMode: the growth-rate estimate (state, not a statistic)
 
     def __post_init__(self):
         from .growth import GrowthMode
@@ -167,18 +167,21 @@ class Controller:
         return d
 
     def state(self) -> dict:
-        """The controller's state as floats, and the growth estimate's vector (for the checkpoint);
-        `from_state` inverts it."""
+        """The controller's state as floats, and the growth estimate's (`GrowthMode.state`, keys
+        growth_v, growth_lam, growth_age) for the checkpoint; `from_state` inverts it."""
         d = {k: float(v) for k, v in self.stats().items() if v is not None}
-        d["growth"] = np.zeros(0) if self.growth.v is None else self.growth.v
+        d.update({f"growth_{k}": v for k, v in self.growth.state().items()})
         return d
 
     @classmethod
     def from_state(cls, state: dict) -> "Controller":
+        from .growth import GrowthMode
+
         ints = ("accepted", "rejected", "failed", "in_a_row")
-        kw = {k: (np.asarray(v, float) if k == "growth" else int(v) if k in ints else bool(v) if k == "after_reject"
-                  else float(v)) for k, v in state.items()}
-        return cls(**kw)
+        growth = {k[len("growth_"):]: v for k, v in state.items() if k.startswith("growth_")}
+        kw = {k: (int(v) if k in ints else bool(v) if k == "after_reject" else float(v))
+              for k, v in state.items() if not k.startswith("growth_")}
+        return cls(**kw, growth=GrowthMode(**growth))
 
 
 def advance(stepper, controller: Controller, stops) -> object:

@@ -19,7 +19,11 @@ local rate + 1 (above the spectrum), warm-started from the last call's vector (t
 little from step to step; cold: the indicator of the growing cells, COLD sweeps), each a
 Jacobi-BiCGSTAB solve of V(σ − J) (sparse plus the pool's rank one), and the Rayleigh quotient. No
 cell grows: λ ≤ the largest local rate < 0, returned as is. Against ARPACK along the paper's run:
-within 1–3 % for λ = 5–124, lower only where λ < 2. The vector is controller state (checkpoint).
+within 1–3 % for λ = 5–124, lower only where λ < 2. A sweep (~9 ms at 5k cells, a sixth of a
+step) runs on every REFRESH-th call only; the calls between return the last λ (λ moves on the
+kinetics' time scale, over many steps; on the paper's run at rtol 1e-3, REFRESH = 4 against 1:
+756 against 764 steps, area and actin-mass errors 9.7e-6 / 7.0e-4 against 9.3e-6 / 6.5e-4).
+The vector, λ and the calls since the sweep are controller state (`state`, in the checkpoint).
 
 >>> import numpy as np
 >>> from fvcell.geometry import Topology, geometry
@@ -41,6 +45,7 @@ import math
 import numpy as np
 
 COLD = 8          # sweeps of a cold start
+REFRESH = 4       # a sweep on every REFRESH-th call; the others reuse its λ
 SOLVE_RTOL = 1e-3  # each sweep's solve: λ is a Rayleigh quotient, second order in the vector's error
 
 
@@ -58,13 +63,20 @@ def step_limit(lam: float, rtol: float) -> float:
 
 
 class GrowthMode:
-    """A running estimate of λ (module docstring); `v` the last eigenvector estimate (V-normalised)."""
+    """A running estimate of λ (module docstring); `v` the last eigenvector estimate (V-normalised),
+    `lam` its λ, `age` the calls since that sweep."""
 
-    def __init__(self, v=None):
+    def __init__(self, v=None, lam=math.nan, age=0):
         self.v = None if v is None or np.size(v) == 0 else np.asarray(v, float)
+        self.lam, self.age = float(lam), int(age)
+
+    def state(self) -> dict:
+        """What a checkpoint keeps: {"v": the vector (empty if none), "lam": λ, "age": calls since the sweep}."""
+        return {"v": np.zeros(0) if self.v is None else self.v, "lam": self.lam, "age": self.age}
 
     def rate(self, g, rho_a, model) -> float:
-        """λ for the state ρa on the geometry g (updates the kept vector)."""
+        """λ for the state ρa on the geometry g: a sweep (updating the kept vector) on every
+        REFRESH-th call with cells growing, else the last sweep's λ."""
         import scipy.sparse as sp
 
         from .schemes import feedback
@@ -74,14 +86,19 @@ class GrowthMode:
         V = g.volumes
         rate = local_rates(g, rho_a, model)
         if rate.max() <= 0:
+            self.age = REFRESH  # the growth that comes next sweeps at once (from the kept vector)
             return float(rate.max())
+        cold = self.v is None or len(self.v) != len(V)
+        if not cold and self.age < REFRESH - 1:
+            self.age += 1
+            return self.lam
         K = diffusion_matrix(g, np.full(len(g.lengths), model.d))
         a = V * feedback(rho_a, model) / V.sum()  # V J = K + V diag(rate) − a Vᵀ
         L = (sp.diags(V * (float(rate.max()) + 1.0 - rate)) - K).tocsr()  # V(σ − J) = L + a Vᵀ
-        cold = self.v is None or len(self.v) != len(V)
         v = (rate > 0) * 1.0 if cold else self.v
         for _ in range(COLD if cold else 1):
             w = jacobi_bicgstab(L, V * v, SOLVE_RTOL, "growth-rate estimate", x0=v, rank_one=(a, V))[0]
             v = w / np.sqrt(w @ (V * w))
-        self.v = v
-        return float(v @ (K @ v) + v @ (V * rate * v) - (v @ a) * (V @ v))  # vᵀVJv with vᵀVv = 1
+        self.v, self.age = v, 0
+        self.lam = float(v @ (K @ v) + v @ (V * rate * v) - (v @ a) * (V @ v))  # vᵀVJv with vᵀVv = 1
+        return self.lam

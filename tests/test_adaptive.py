@@ -200,16 +200,23 @@ def test_adaptive_error_follows_the_tolerance(adaptive_run):
     assert max(err["1e-4"]) < 1e-3
 
 
-def test_resumed_adaptive_run_equals_an_uninterrupted_one(tmp_path, monkeypatch):
-    """A run killed after its checkpoint at step 40 (no failure handling: a KeyboardInterrupt) and
-    resumed continues with the same steps as the run that was never stopped."""
-    args = ["run", "--cells", "300", "--t-end", "0.3", "--rtol", "1e-4", "--scheme", "sbdf2-stiff", "--quiet",
-            "--set", "checkpoint_every=20"]
+@pytest.mark.parametrize("cells, t_end, rtol, scheme, every, kill", [
+    ("300", "0.3", "1e-4", "sbdf2-stiff", 20, 47),
+    ("1000", "3.25", "1e-3", "sbdf2-newton", 95, 100)])
+def test_resumed_adaptive_run_equals_an_uninterrupted_one(tmp_path, monkeypatch, cells, t_end, rtol, scheme, every,
+                                                          kill):
+    """A run killed after its checkpoint at step `every` or 2·every (no failure handling: a
+    KeyboardInterrupt) and resumed continues with the same steps as the run that was never stopped.
+    In the second run the growth bound (`fvcell.growth`) sets steps 94–107 of 109 (the pre-switch
+    drift), and the checkpoint at step 95 falls between two sweeps of its estimate (age 1), so the
+    estimate's vector, λ and age must all be restored."""
+    args = ["run", "--cells", cells, "--t-end", t_end, "--rtol", rtol, "--scheme", scheme, "--quiet",
+            "--set", f"checkpoint_every={every}"]
     assert main([*args, "--out", str(tmp_path / "whole")]) == 0
     real = Stepper.attempt
 
     def dies(self, *a, **k):
-        if self.level.n == 47:
+        if self.level.n == kill:
             raise KeyboardInterrupt
         return real(self, *a, **k)
 
@@ -228,7 +235,7 @@ def test_resumed_adaptive_run_equals_an_uninterrupted_one(tmp_path, monkeypatch)
     whole = json.loads((tmp_path / "whole" / "run.json").read_text())
     assert info["stepping"]["accepted"] == whole["stepping"]["accepted"] == a.shape[0] - 1
     assert info["stepping"]["rejected"] == whole["stepping"]["rejected"]
-    assert [sg["from_step"] for sg in info["segments"]] == [0, 40]
+    assert [sg["from_step"] for sg in info["segments"]] == [0, kill // every * every]
 
 
 def test_a_failed_step_is_retried_smaller(monkeypatch):
