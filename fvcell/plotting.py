@@ -12,35 +12,63 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def _field(ax, points, tri, values, title, cmap="viridis"):
-    # antialiased=False: no seams between the triangles, and Agg draws them faster
-    pc = PolyCollection(points[tri], array=values, cmap=cmap, edgecolors="none", antialiased=False)
-    ax.add_collection(pc)
+PIXELS = 400  # image pixels across the frame of a field figure's panels (a panel is ~300 px wide at dpi 110)
+
+
+def _field(ax, values, title, raster, cmap="viridis"):
+    """Cell values (flat per triangle) as an image whose pixel shows the value of the triangle holding
+    its centre; raster = (cell, extent) from `_cell_raster`, shared by a snapshot's panels. Exact to
+    a pixel; at 5k cells the 15 panels draw 0.2 s faster than as polygons (a PolyCollection)."""
+    cell, extent = raster
+    img = np.ma.masked_array(np.asarray(values)[np.maximum(cell, 0)], mask=cell < 0)
+    norm = matplotlib.colors.Normalize(float(np.min(values)), float(np.max(values)))  # all cells, not only the sampled
+    art = ax.imshow(img, origin="lower", extent=extent, cmap=cmap, norm=norm, interpolation="nearest", aspect="auto")
     ax.set_title(title, fontsize=9)
     ax.tick_params(labelsize=7)
-    plt.colorbar(pc, ax=ax, shrink=0.8).ax.tick_params(labelsize=7)
+    bar = plt.colorbar(art, ax=ax, shrink=0.8, ticks=MaxNLocator(4))
+    bar.ax.tick_params(labelsize=7)
+
+
+def _cell_raster(points, tri, extent, pixels=PIXELS):
+    """For a pixels × pixels grid over extent = (x0, x1, y0, y1): the triangle holding each pixel
+    centre (−1 outside the mesh), by matplotlib's trapezoid-map triangle finder."""
+    from matplotlib.tri import Triangulation
+
+    x0, x1, y0, y1 = extent
+    xs = x0 + (np.arange(pixels) + 0.5) * (x1 - x0) / pixels
+    ys = y0 + (np.arange(pixels) + 0.5) * (y1 - y0) / pixels
+    X, Y = np.meshgrid(xs, ys)
+    return Triangulation(points[:, 0], points[:, 1], tri).get_trifinder()(X, Y)
 
 
 def field_figure(result, path=None):
     """ρa, ρm, |β| (rows) at the snapshot times (columns), in one frame, so that the motion shows."""
     times = sorted(result.snapshots)
     fig, axes = plt.subplots(3, len(times), figsize=(3.1 * len(times), 8.4), squeeze=False, sharex=True, sharey=True)
+    allp = np.concatenate([result.snapshots[t][0] for t in times])
+    lo, hi = allp.min(0) - 0.05, allp.max(0) + 0.05
+    side = max(hi - lo)  # a square frame: square pixels in the equal-aspect panels
+    mid = (lo + hi) / 2
+    extent = (mid[0] - side / 2, mid[0] + side / 2, mid[1] - side / 2, mid[1] + side / 2)
     for j, t in enumerate(times):
         pts, ra, rm, speed = result.snapshots[t]
-        _field(axes[0, j], pts, result.triangles, ra, f"F-actin ρa, t = {t:.3g}")
-        _field(axes[1, j], pts, result.triangles, rm, f"myosin ρm, t = {t:.3g}", cmap="magma")
+        raster = (_cell_raster(pts, result.triangles, extent), extent)
+        _field(axes[0, j], ra, f"F-actin ρa, t = {t:.3g}", raster)
+        _field(axes[1, j], rm, f"myosin ρm, t = {t:.3g}", raster, cmap="magma")
         if speed is not None:
-            _field(axes[2, j], pts, result.triangles, speed, f"speed |β|, t = {t:.3g}", cmap="plasma")
-    allp = np.concatenate([result.snapshots[t][0] for t in times])
-    axes[0, 0].set_xlim(allp[:, 0].min() - 0.05, allp[:, 0].max() + 0.05)
-    axes[0, 0].set_ylim(allp[:, 1].min() - 0.05, allp[:, 1].max() + 0.05)
+            _field(axes[2, j], speed, f"speed |β|, t = {t:.3g}", raster, cmap="plasma")
+    axes[0, 0].set_xlim(extent[:2])
+    axes[0, 0].set_ylim(extent[2:])
     for ax in axes.flat:
         ax.set_aspect("equal")
         ax.label_outer()
+    # three ticks a side (the axes are shared): matplotlib's tick objects were a third of the figure's time
+    axes[0, 0].xaxis.set_major_locator(MaxNLocator(3))
+    axes[0, 0].yaxis.set_major_locator(MaxNLocator(3))
     fig.suptitle(f"{result.scene}: fields on the deformed mesh", fontsize=11)
     # fixed margins: tight_layout over 30 axes (panels and colour bars) took a third of the figure's time
     fig.subplots_adjust(left=0.04, right=0.98, bottom=0.04, top=0.92, wspace=0.25, hspace=0.25)
