@@ -281,6 +281,28 @@ def test_a_collapsing_cell_stops_with_the_step_size_message(tmp_path):
     assert len(rows) > 100 and float(rows[-1].split(",")[0]) > 2.5, err.value
 
 
+def test_solve_tolerances_tied_to_rtol_stay_below_the_time_error(monkeypatch):
+    """At rtol 1e-3 the linear solves work to 1e-7 (viscous) and 1e-9 (transport) instead of 1e-10
+    and 1e-12 (`solvers.solve_tolerances`); the series at T moves by far less than the tolerance
+    (measured: ~1e-8 relative; 5k cells: 7e-9 in area, 3.3e-7 in actin mass) and myosin stays
+    conserved, since `solvers.balance` restores the global balance whatever the tolerance."""
+    from fvcell import solvers
+
+    kw = dict(cells=300, t_end=0.3, rtol=1e-3, scheme="sbdf2-newton", figures=False)
+    tied = run("paper-uniform", **kw)
+    monkeypatch.setattr(solvers, "VISCOUS_PER_RTOL", 0.0)
+    monkeypatch.setattr(solvers, "TRANSPORT_PER_RTOL", 0.0)
+    tight = run("paper-uniform", **kw)
+    assert tied.stepping["solves"]["viscous_rtol"] == pytest.approx(1e-7)
+    assert tied.stepping["solves"]["transport_rtol"] == pytest.approx(1e-9)
+    assert tight.stepping["solves"]["viscous_rtol"] == solvers.RTOL
+    a, b = tied.series, tight.series
+    diff = {k: abs(a[k][-1] / b[k][-1] - 1) for k in ("area", "actin_mass", "rho_cyt")}
+    print(f"\n{len(a['t']) - 1} / {len(b['t']) - 1} steps; tied against tight at T: {diff}")
+    assert max(diff.values()) <= 1e-3 * kw["rtol"]
+    assert np.max(np.abs(a["myosin_mass"] / a["myosin_mass"][0] - 1)) <= 1e-12
+
+
 def test_bad_tolerances_are_refused_naming_the_parameter():
     with pytest.raises(ValueError, match=r"'rtol' = 0.5 is out of range: allowed rtol = 0 \(fixed step dt\) or 1e-10"):
         Numerics(rtol=0.5)
