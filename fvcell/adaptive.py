@@ -49,6 +49,7 @@ then rtol/2. The controller grows it by at most 2 a step.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -191,7 +192,9 @@ def advance(stepper, controller: Controller, stops) -> object:
     from .stepper import StepFailure
 
     lev = stepper.level
+    t0 = time.perf_counter()
     limit = step_limit(controller.growth.rate(lev.geom, lev.rho_a, stepper.model), controller.rtol)
+    stepper.timings["growth_bound"] = stepper.timings.get("growth_bound", 0.0) + time.perf_counter() - t0
     while True:
         dt, t_new = controller.next_step(lev.t, stops, limit)
         where = f" at step {lev.n + 1}, t = {lev.t + dt:.6g}"
