@@ -1,5 +1,7 @@
-"""Where the growth bound of `fvcell.adaptive` (τ g'(ρa)ρcyt ≤ GROWTH_STEP) spends the default
-run's steps, which of them the accuracy needs, and a candidate bound on the eigenvalue; not a test.
+"""Where the former growth bound of `fvcell.adaptive` (τ g'(ρa)ρcyt ≤ GROWTH_STEP, the local
+rate; up to 88b8a5d) spent the default run's steps, which of them the accuracy needs, and the bound
+on the eigenvalue that replaced it (`fvcell.growth`, in the code since 3a42624); not a test. Every
+mode switches the code's own bound off and applies the one it studies.
 
     fvcell run --dt 2.5e-4 --every 100000 --out runs/ref-2.5e-4        # the reference (~15 min)
     python benchmarks/growth_bound.py windows --ref runs/ref-2.5e-4 [--windows 0:4 0:3.6 3.3:3.6]
@@ -8,8 +10,8 @@ run's steps, which of them the accuracy needs, and a candidate bound on the eige
     python benchmarks/growth_bound.py eigen --ref runs/ref-2.5e-4 [--rtols 1e-3 1e-4] [--factor 1] [--estimate inverse]
 
 `windows`: the README's recipe (`--rtol 1e-3 --dt-max 2e-2 --scheme sbdf2-newton`, paper-uniform,
-4911 cells, T = 4) once per window lo:hi, with the bound applied only while lo ≤ t ≤ hi (0:4 is the
-code as it is). Per run: the steps, the run's wall time (no files written), the largest relative
+4911 cells, T = 4) once per window lo:hi, with the former bound applied only while lo ≤ t ≤ hi (0:4:
+the code as it was). Per run: the steps, the run's wall time (no files written), the largest relative
 deviation of the area and of the actin mass from the reference over t, the area peak, and per phase
 of t the steps, how many the bound set, the same errors over the phase, and the cells that grow
 (g'ρcyt > e: their count, ρa range and distance from the centroid, at the phase's last step).
@@ -103,12 +105,13 @@ GROWTH_STEP = 1.0  # the former bound: τ g'ρcyt ≤ GROWTH_STEP
 def local_limit(lo, hi):
     """The former bound, GROWTH_STEP / (largest local feedback rate g'ρcyt of the growing cells),
     applied only while lo ≤ t ≤ hi."""
-    from fvcell.kinetics import growth_rate, rho_cyt
+    from fvcell.kinetics import newton_rate, rho_cyt
 
     def limit(stepper):
         lev, m = stepper.level, stepper.model
         V = lev.geom.volumes
-        mu = growth_rate(lev.rho_a, rho_cyt(V @ lev.rho_a, V.sum(), m.rho_tot), m)
+        k = newton_rate(lev.rho_a, rho_cyt(V @ lev.rho_a, V.sum(), m.rho_tot), m)  # g'ρcyt per cell
+        mu = float(k[k > m.e].max()) if np.any(k > m.e) else 0.0  # at its largest where it beats the decay
         return GROWTH_STEP / mu if lo <= lev.t <= hi and mu > 0 else math.inf
     return limit
 

@@ -36,19 +36,3 @@ def newton_rate(rho_a, rho_cyt_value, model) -> np.ndarray:
     polymerisation g(ρa) ρcyt in ρa at fixed ρcyt (eq 3.1b)."""
     rho = np.asarray(rho_a, float)
     return 2 * model.k3 * rho / (1 + rho**2) ** 2 * rho_cyt_value
-
-
-def growth_rate(rho_a, rho_cyt_value, model) -> float:
-    """The feedback rate g'(ρa) ρcyt (1/time, g' = 2 k3 ρa/(1 + ρa²)²) at its largest over the cells
-    where it beats the decay, ∂f/∂ρa = g'(ρa) ρcyt − e > 0 (0 if there are none): the rate of the
-    growing part of the actin kinetics, which the IMEX schemes take explicitly (`Scheme.x`, `r`).
-    Such cells sit on the unstable middle branch of the bistable kinetics, as during the
-    periphery's switch. The G-actin coupling is left out: it only damps.
-
-    >>> from fvcell.parameters import Model
-    >>> growth_rate([5.0], 2.0, Model()), round(growth_rate([0.577, 5.0], 2.0, Model()), 1)
-    (0.0, 649.5)
-    """
-    feedback = newton_rate(rho_a, rho_cyt_value, model)
-    grows = feedback > model.e
-    return float(feedback[grows].max()) if grows.any() else 0.0
