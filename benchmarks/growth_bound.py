@@ -8,6 +8,7 @@ mode switches the code's own bound off and applies the one it studies.
     fvcell run --rtol 1e-3 --dt-max 2e-2 --scheme sbdf2-newton --out runs/recipe   # fields every 100 steps
     python benchmarks/growth_bound.py spectrum runs/recipe
     python benchmarks/growth_bound.py eigen --ref runs/ref-2.5e-4 [--rtols 1e-3 1e-4] [--factor 1] [--estimate inverse]
+    python benchmarks/growth_bound.py code --ref runs/ref-2.5e-4 [--rtols 1e-3]
 
 `windows`: the README's recipe (`--rtol 1e-3 --dt-max 2e-2 --scheme sbdf2-newton`, paper-uniform,
 4911 cells, T = 4) once per window lo:hi, with the former bound applied only while lo ≤ t ≤ hi (0:4:
@@ -24,6 +25,9 @@ and the G-actin pool (`eigenvalues`): the rate at which perturbations of the dis
 (`eigen_limit`; same report as `windows`). `--estimate arpack`: λ by ARPACK every step, so the wall
 time is not the bound's cost; `--estimate inverse`: λ by one warm-started inverse-iteration sweep a
 step (`InverseIteration`), its cost recorded and λ checked against ARPACK every 10 steps.
+
+`code`: the recipe as the code runs it (the bound τ ≤ √rtol/λ of `fvcell.growth`), with the same
+report plus the λ range per phase and the run's ms per step (`growth_bound`: the estimate's cost).
 
 `--rtols` runs each case at each tolerance. All three write into docs/performance/growth-bound.json
 (a case run again replaces its entry). The machine may be shared: the wall
@@ -59,24 +63,34 @@ def growing(stepper):
 
 def run(ref, limit, rtol=1e-3):
     """The recipe at `rtol` with the growth bound replaced by `limit(stepper)` (the largest step
-    allowed from the stepper's level; math.inf for none), against the reference series `ref`."""
+    allowed from the stepper's level; math.inf for none), or with limit None the code's own bound
+    (`fvcell.growth`, its λ recorded), against the reference series `ref`."""
     import fvcell
     import fvcell.adaptive as adaptive
     import fvcell.growth as growth
 
-    steps, orig, bound = [], adaptive.advance, growth.step_limit
-    growth.step_limit = lambda lam, rtol: math.inf  # the bound in the code, off: `limit` replaces it
+    steps, orig, bound, last = [], adaptive.advance, growth.step_limit, {}
+
+    def recorded(lam, rtol):
+        last["cap"], last["lam"] = bound(lam, rtol), lam
+        return last["cap"]
+
+    # the bound in the code, recorded; or off, and `limit` replaces it
+    growth.step_limit = recorded if limit is None else (lambda lam, rtol: math.inf)
 
     def advance(stepper, controller, stops):
         lev = stepper.level
-        cap = limit(stepper)
-        controller.dt_next = min(controller.dt_next, cap)  # what the bound's `limit` does in Controller.next_step
+        if limit is not None:
+            cap = limit(stepper)
+            controller.dt_next = min(controller.dt_next, cap)  # what the bound's `limit` does in Controller.next_step
         new = orig(stepper, controller, stops)
+        if limit is None:
+            cap = last["cap"]
         dt = new.t - lev.t
-        steps.append((new.t, dt, bool(dt >= 0.999 * cap), growing(stepper)))
+        steps.append((new.t, dt, bool(dt >= 0.999 * cap), growing(stepper), last.get("lam")))
         return new
 
-    adaptive.advance, adaptive.GROWTH_STEP = advance, math.inf  # the code's own bound off: `limit` replaces it
+    adaptive.advance = advance
     try:
         t0 = time.perf_counter()
         res = fvcell.run("paper-uniform", rtol=rtol, dt_max=2e-2, scheme="sbdf2-newton", figures=False)
@@ -92,11 +106,14 @@ def run(ref, limit, rtol=1e-3):
     for a, b in zip(PHASES[:-1], PHASES[1:]):
         inside = [x for x in steps if a < x[0] <= b + 1e-12]
         span = (t > a) & (t <= b + 1e-12)
+        lam = [x[4] for x in inside if x[4] is not None]
         phases.append(dict(t=[a, b], steps=len(inside), set_by_bound=sum(x[2] for x in inside),
                            max_rel_error={q: float(d[span].max()) for q, d in dev.items()},
-                           growing_at_end=dict(zip(("cells", "rho_a", "radius"), inside[-1][3])) if inside else None))
+                           growing_at_end=dict(zip(("cells", "rho_a", "radius"), inside[-1][3])) if inside else None,
+                           **({"lambda": [float(min(lam)), float(max(lam))]} if lam else {})))
+    ms = {k: 1e3 * v / len(steps) for k, v in res.timings.items()}
     return dict(rtol=rtol, steps=len(steps), run_seconds=wall, max_rel_error=err,
-                peak=[float(s["t"][k]), float(s["area"][k])], phases=phases)
+                peak=[float(s["t"][k]), float(s["area"][k])], phases=phases, ms_per_step=ms)
 
 
 GROWTH_STEP = 1.0  # the former bound: τ g'ρcyt ≤ GROWTH_STEP
@@ -234,8 +251,10 @@ def report(label, r):
           f"actin-mass error {r['max_rel_error']['actin_mass']:.3g}, peak t = {r['peak'][0]:.4f}", flush=True)
     for p in r["phases"]:
         e = p["max_rel_error"]
-        print(f"   t in {p['t']}: {p['steps']} steps, {p['set_by_bound']} set by the bound, errors {e['area']:.3g} "
+        lam = f", λ {p['lambda'][0]:.3g} … {p['lambda'][1]:.3g}" if "lambda" in p else ""
+        print(f"   t in {p['t']}: {p['steps']} steps, {p['set_by_bound']} set by the bound{lam}, errors {e['area']:.3g} "
               f"(area), {e['actin_mass']:.3g} (actin mass); growing at the end: {p['growing_at_end']}", flush=True)
+    print("   ms per step: " + ", ".join(f"{k} {v:.1f}" for k, v in sorted(r["ms_per_step"].items())), flush=True)
 
 
 def main(argv=None):
@@ -243,17 +262,18 @@ def main(argv=None):
     sub = ap.add_subparsers(dest="cmd", required=True)
     w = sub.add_parser("windows", help="the recipe with the bound applied only in windows of t")
     w.add_argument("--windows", nargs="+", default=["0:4", "0:3.6", "3.3:3.6"], help="lo:hi, the bound's window in t")
+    c = sub.add_parser("code", help="the recipe with the code's own bound (fvcell.growth): which steps it sets")
     e = sub.add_parser("eigen", help="the recipe with the candidate bound on the eigenvalue")
     e.add_argument("--factor", type=float, default=1.0)
     e.add_argument("--estimate", choices=["arpack", "inverse"], default="arpack",
                    help="λ by ARPACK every step, or by warm-started inverse iteration (checked against ARPACK every 10 steps)")
-    for p in (w, e):
+    for p in (w, e, c):
         p.add_argument("--rtols", nargs="+", type=float, default=[1e-3])
     sp_ = sub.add_parser("spectrum", help="local rate against the eigenvalues of the linearised kinetics, per frame")
     sp_.add_argument("run", help="a run folder with fields/*.vtu")
-    for p in (w, e):
+    for p in (w, e, c):
         p.add_argument("--ref", required=True, help="folder of a fixed-step reference run of paper-uniform (its series.csv)")
-    for p in (w, e, sp_):
+    for p in (w, e, c, sp_):
         p.add_argument("--out", default=str(OUT))
     a = ap.parse_args(argv)
     path = Path(a.out)
@@ -273,10 +293,11 @@ def main(argv=None):
         return
     ref = np.genfromtxt(Path(a.ref) / "series.csv", delimiter=",", names=True)
     out["reference"] = json.loads((Path(a.ref) / "run.json").read_text()).get("command")
-    key = "runs" if a.cmd == "windows" else "eigen"
+    key = {"windows": "runs", "eigen": "eigen", "code": "code"}[a.cmd]
     cases = ([(w, local_limit(*(float(x) for x in w.split(":"))), rt) for rt in a.rtols for w in a.windows]
              if a.cmd == "windows" else [(None, None, rt) for rt in a.rtols])
     for w, limit, rtol in cases:
+        est = None
         if a.cmd == "eigen":
             est, checks = (InverseIteration(), []) if a.estimate == "inverse" else (None, None)
             limit = eigen_limit(rtol, a.factor, est, 10, checks)
@@ -284,6 +305,8 @@ def main(argv=None):
         if w is not None:
             r["window"] = [float(x) for x in w.split(":")]
             label = f"bound in [{w.replace(':', ', ')}], rtol {rtol:g}"
+        elif a.cmd == "code":
+            label = f"the code's bound (fvcell.growth), rtol {rtol:g}"
         else:
             r["factor"], r["estimate"] = a.factor, a.estimate
             label = f"eigenvalue bound ({a.estimate}), factor {a.factor:g}, rtol {rtol:g}"
