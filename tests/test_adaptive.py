@@ -8,7 +8,9 @@
   actin mass, ρm and the vertices; self-convergence from a state past the start's transient), and
   "lagged" (the paper's eqs 3.38a, 3.42) is first order.
 - Myosin is conserved to 1e-12 with variable steps; a resumed adaptive run equals an uninterrupted
-  one to 1e-12; a failed step is retried smaller; the period-2 check works at variable steps.
+  one to 1e-12, also where the growth bound (`fvcell.growth`) sets the steps; the solve tolerances
+  tied to rtol move the series far less than rtol; a failed step is retried smaller; the period-2
+  check works at variable steps.
 """
 import json
 
