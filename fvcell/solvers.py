@@ -57,9 +57,10 @@ TRANSPORT_RTOL = 1e-12
 # balance to VISCOUS_PER_RTOL·rtol and the transport to TRANSPORT_PER_RTOL·rtol, never tighter than
 # RTOL and TRANSPORT_RTOL (`solve_tolerances`), so fixed steps and rtol <= 1e-6 solve as before. Why:
 # a relative residual of 1e-4·rtol leaves the solves' share of the error at ~1e-4 of what the
-# controller allows. Measured on the paper's adaptive run (rtol 1e-3, 976 steps either way): the
-# series moves by 7e-9 in area and 3.3e-7 in actin mass against 1.1e-5 and 1.1e-3 from the τ =
-# 2.5e-4 reference, and the viscous GMRES takes 0–1 iterations a step where it took 1–4.
+# controller allows. Measured on the paper's adaptive run at rtol 1e-3 (with the former growth bound,
+# 976 steps either way): the series moves by 7e-9 in area and 3.3e-7 in actin mass, against 1.1e-5 and
+# 1.1e-3 from the τ = 2.5e-4 reference; the viscous GMRES took 1–4 iterations a solve (294 one, 410 two,
+# 268 three or four of 977) and takes 1–2 with the tie (698 one, 52 two of 755, this version's run).
 VISCOUS_PER_RTOL = 1e-4
 TRANSPORT_PER_RTOL = 1e-6
 EXTRAPOLATE = 2  # warm start: the polynomial of this degree through the last solutions (0: the last one)
