@@ -45,15 +45,29 @@ def _cell_raster(points, tri, extent, pixels=PIXELS):
     return Triangulation(points[:, 0], points[:, 1], tri).get_trifinder()(X, Y)
 
 
+def _square_extent(points, margin=0.05):
+    """(x0, x1, y0, y1): the square around `points` with `margin`, so that the pixels of the
+    equal-aspect panels are square."""
+    lo, hi = points.min(0) - margin, points.max(0) + margin
+    side, mid = max(hi - lo), (lo + hi) / 2
+    return (mid[0] - side / 2, mid[0] + side / 2, mid[1] - side / 2, mid[1] + side / 2)
+
+
+def field_panel(ax, points, triangles, values, title, cmap="viridis"):
+    """One field, a value per triangle of the mesh (points, triangles), drawn into the axes `ax`
+    with its colour bar (for notebooks; `field_figure` draws a run's snapshots)."""
+    extent = _square_extent(np.asarray(points))
+    _field(ax, values, title, (_cell_raster(points, triangles, extent), extent), cmap=cmap)
+    ax.set_xlim(extent[:2])
+    ax.set_ylim(extent[2:])
+    ax.set_aspect("equal")
+
+
 def field_figure(result, path=None):
     """ρa, ρm, |β| (rows) at the snapshot times (columns), in one frame, so that the motion shows."""
     times = sorted(result.snapshots)
     fig, axes = plt.subplots(3, len(times), figsize=(3.1 * len(times), 8.4), squeeze=False, sharex=True, sharey=True)
-    allp = np.concatenate([result.snapshots[t][0] for t in times])
-    lo, hi = allp.min(0) - 0.05, allp.max(0) + 0.05
-    side = max(hi - lo)  # a square frame: square pixels in the equal-aspect panels
-    mid = (lo + hi) / 2
-    extent = (mid[0] - side / 2, mid[0] + side / 2, mid[1] - side / 2, mid[1] + side / 2)
+    extent = _square_extent(np.concatenate([result.snapshots[t][0] for t in times]))
     for j, t in enumerate(times):
         pts, ra, rm, speed = result.snapshots[t]
         raster = (_cell_raster(pts, result.triangles, extent), extent)
