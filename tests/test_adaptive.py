@@ -286,7 +286,7 @@ def test_a_collapsing_cell_stops_with_the_step_size_message(tmp_path):
 def test_solve_tolerances_tied_to_rtol_stay_below_the_time_error(monkeypatch):
     """At rtol 1e-3 the linear solves work to 1e-7 (viscous) and 1e-9 (transport) instead of 1e-10
     and 1e-12 (`solvers.solve_tolerances`); the series at T moves by far less than the tolerance
-    (measured: ~1e-8 relative; 5k cells: 7e-9 in area, 3.3e-7 in actin mass) and myosin stays
+    (measured here 2e-11 relative; the paper's run at 5k cells: 7e-9 in area, 3.3e-7 in actin mass) and myosin stays
     conserved, since `solvers.balance` restores the global balance whatever the tolerance."""
     from fvcell import solvers
 
