@@ -247,24 +247,28 @@ def _add_to_diagonal(A, rows, value):
 
 def _block_gmres(apply, prec, B, X0, thr, maxit):
     """Right-preconditioned GMRES for the k columns of A X = B at once (one `prec` and one `apply`
-    on an (n, k) block per iteration; k independent Krylov spaces, modified Gram–Schmidt), from X0,
-    until ‖B_j − A X_j‖₂ <= thr_j for every column: the true residual of X0, then updated as
-    R − Σ (A Z_i) y_i (no matvec; equal to the true one to round-off, ~1e-12 relative here, far
-    below the thresholds; the caller computes the true residual of its result).
-    Returns (X, iterations, converged); iterations 0 when X0 already meets thr. Deterministic:
-    the result depends only on the arguments."""
+    on an (n, k') block per iteration, k' the columns not yet converged at the start of the cycle;
+    independent Krylov spaces, modified Gram–Schmidt), from X0, until ‖B_j − A X_j‖₂ <= thr_j for
+    every column: the true residual of X0, then updated as R − Σ (A Z_i) y_i (no matvec; equal to
+    the true one to round-off, ~1e-12 relative here, far below the thresholds; the caller computes
+    the true residual of its result). A column that X0 already solves costs nothing: with the warm
+    start, the rotation right-hand side of the force balance often is one (a triangular solve of one
+    column costs ~0.7 of one of two). Returns (X, iterations, converged); iterations 0 when X0
+    already meets thr. Deterministic: the result depends only on the arguments."""
     X = X0.copy()
     R = B - apply(X)
     rn = np.linalg.norm(R, axis=0)
-    its, k = 0, B.shape[1]
+    its = 0
     while not np.all(rn <= thr):
         if its >= maxit:
             return X, its, False
-        m = maxit - its
-        V, Z, AZ = [R / np.where(rn > 0, rn, 1.0)], [], []
+        act = np.flatnonzero(rn > thr)  # the columns this cycle works on
+        k, m = len(act), maxit - its
+        r0, t0 = rn[act], thr[act]
+        V, Z, AZ = [R[:, act] / r0], [], []
         H = np.zeros((k, m + 1, m))
         Y = [None] * k
-        done = rn <= thr
+        done = np.zeros(k, bool)
         for j in range(m):
             Z.append(prec(V[j]))
             W = apply(Z[j])
@@ -281,17 +285,17 @@ def _block_gmres(apply, prec, B, X0, thr, maxit):
                 if done[c]:
                     continue
                 e1 = np.zeros(j + 2)
-                e1[0] = rn[c]
+                e1[0] = r0[c]
                 y = np.linalg.lstsq(H[c, :j + 2, :j + 1], e1, rcond=None)[0]
                 Y[c] = y
-                done[c] = np.linalg.norm(e1 - H[c, :j + 2, :j + 1] @ y) <= 0.5 * thr[c]
+                done[c] = np.linalg.norm(e1 - H[c, :j + 2, :j + 1] @ y) <= 0.5 * t0[c]
             if np.all(done):
                 break
         R = R.copy()
-        for c in range(k):
+        for c, col in enumerate(act):
             if Y[c] is not None:
-                X[:, c] += sum(Z[i][:, c] * Y[c][i] for i in range(len(Y[c])))
-                R[:, c] -= sum(AZ[i][:, c] * Y[c][i] for i in range(len(Y[c])))
+                X[:, col] += sum(Z[i][:, c] * Y[c][i] for i in range(len(Y[c])))
+                R[:, col] -= sum(AZ[i][:, c] * Y[c][i] for i in range(len(Y[c])))
         rn = np.linalg.norm(R, axis=0)  # the updated residual (no matvec), equal to B − A X to round-off
     return X, its, True
 
