@@ -85,8 +85,8 @@ MUTATIONS = [
              "w = 1.0 / np.sum(dx * dx, 1)\n    x, y", "w = 1.0 / np.sqrt(np.sum(dx * dx, 1))\n    x, y",
              "vertex interpolation weights 1/|x_c − x_v| instead of 1/|x_c − x_v|² (geometry.plane_first_row; still linear-exact)"),
     Mutation("transport-no-lengths", "fvcell/terms.py",
-             "return (g.C @ _diag(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()",
-             "return (g.C @ _diag(np.asarray(gamma_face) * np.mean(g.lengths)) @ g.Gn).tocsr()",
+             "return laplacian(g, np.asarray(gamma_face, float) * g.lengths)",
+             "return laplacian(g, np.asarray(gamma_face, float) * np.mean(g.lengths))",
              "diffusive flux with the mean face length instead of each face's |f| (terms.diffusion_matrix, "
              "the ConsistentDiffusionTerm of both species)"),
     Mutation("transport-decay-half", "fvcell/transport.py",

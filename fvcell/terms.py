@@ -70,6 +70,8 @@ from fipy.matrices.scipyMatrix import _ScipyMatrix
 from fipy.terms.term import Term
 from fipy.terms.unaryTerm import _UnaryTerm
 
+from .geometry import laplacian
+
 
 def mesh_geometry(mesh):
     """fvcell's Geometry of an FVMesh at its current vertices (`FVMesh.fv_geometry`)."""
@@ -212,8 +214,9 @@ class ConsistentDiffusionTerm(FvTerm):
 
 
 def diffusion_matrix(g, gamma_face) -> sp.csr_matrix:
-    """K (Nc × Nc) = C diag(Γ_f |f|) G_n: (K u)_i = Σ_faces Γ_f |f| (∇u)_f·n_f, the consistent flux."""
-    return (g.C @ _diag(np.asarray(gamma_face) * g.lengths) @ g.Gn).tocsr()
+    """K (Nc × Nc) = C diag(Γ_f |f|) G_n: (K u)_i = Σ_faces Γ_f |f| (∇u)_f·n_f, the consistent flux
+    (`geometry.laplacian`, on the topology's fixed pattern)."""
+    return laplacian(g, np.asarray(gamma_face, float) * g.lengths)
 
 
 class LagrangianTransientTerm(FvTerm):

@@ -42,6 +42,24 @@ def smooth_state(g, seed=3):
     return s.rho_a0(x, y, ini), s.rho_m0(x, y, ini)
 
 
+
+def test_laplacian_on_its_pattern_equals_the_composed_products():
+    """geometry.laplacian (one bincount on the topology's pattern) against C diag(q) Gn composed by
+    scipy, on a moved mesh, and for a geometry whose Gn is on another pattern (the fallback):
+    round-off (measured 4e-16 of max|K|); K's columns sum to zero (conservation)."""
+    import scipy.sparse as sp
+
+    from fvcell.geometry import laplacian
+    from fvcell.stress import consistent_geometry
+
+    d, topo = mesh_and_topology(1000)
+    g = geometry(topo, d.points + 0.03 * np.column_stack([np.sin(2 * d.points[:, 1]), d.points[:, 0] * d.points[:, 1]]))
+    q = (1.0 + np.random.default_rng(1).random(topo.n_faces)) * g.lengths
+    for geo in (g, consistent_geometry(topo, g, np.zeros(topo.n_cells))):
+        K, ref = laplacian(geo, q), (geo.C @ sp.diags(q) @ geo.Gn).tocsr()
+        assert abs(K - ref).max() <= 1e-14 * abs(ref).max()
+        assert np.abs(np.asarray(K.sum(0))).max() <= 1e-13 * abs(ref).max()
+
 @pytest.mark.parametrize("scheme", ["be", "sbdf2"])
 @pytest.mark.parametrize("flow", [affine_flow, nonlinear_flow], ids=["affine", "nonlinear"])
 def test_myosin_mass_conserved_on_moving_mesh(scheme, flow):
