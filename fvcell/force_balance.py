@@ -4,8 +4,7 @@ Paper eq 2.4a, ∇·(σv + σmyo + σpoly) = 0, σv = ∇β + ∇βᵀ, with bou
 is eqs 3.26–3.28, solved once per step (eq 3.38c) on the current mesh. With σa = −f I,
 f = δ η2 ρa − η1 ρm, and friction ξ ≥ 0 (D2), per triangle i:  Σ_faces |f| σv n + load_i − ξ V_i β_i = 0,
 
-    eq_c = ViscousStressTerm(c, 0, β1) + ViscousStressTerm(c, 1, β2) + LoadTerm(c, β_c)
-           [− ImplicitSourceTerm(ξ, β_c)] == 0,        c = x, y,
+    eq_c = ViscousStressTerm(c, (β1, β2)) + LoadTerm(c, β_c) [− ImplicitSourceTerm(ξ, β_c)] == 0,   c = x, y,
 
 written once per run (`ForceBalance`) and solved by `(eq_x & eq_y).solve(solver=ViscousLU(...))`,
 which keeps the SuperLU factor across steps and removes the rigid modes (D2; `fvcell.solvers`).
@@ -83,7 +82,7 @@ class ForceBalance:
         T = self.stress.terms(self.beta)
         eqs = []
         for c in range(2):
-            eq = T[c][0] + T[c][1] + LoadTerm(self.force, c, var=self.beta[c])
+            eq = T[c] + LoadTerm(self.force, c, var=self.beta[c])
             if model.xi > 0:  # cell–substrate drag ξβ (D2): FiPy's own term
                 eq = eq - ImplicitSourceTerm(coeff=model.xi, var=self.beta[c])
             eqs.append(eq == 0)

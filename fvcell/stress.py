@@ -129,13 +129,15 @@ def loads(topo, geom, f, kind: str = "total-stress"):
 class Operator:
     """Index maps of the consistent viscous operator on one topology.
 
-    K β = −Σ_faces |f| σv(β) n per cell, β = (β1 of all cells, β2 of all cells), in four (Nc × Nc)
+    K β = −Σ_faces |f| σv(β) n per cell, β = (β1 of all cells, β2 of all cells), with four (Nc × Nc)
     blocks K_cd (traction component c, velocity component d). On an interior face (left L, right R,
     vertices a, b with x_b − x_a = |f| t): |f| (α_cd/(e·n)) (β_R − β_L) + (γ_cd − α_cd (e·t)/(e·n))
     (P_b − P_a) β, α = n·Γ_cd·n, γ = n·Γ_cd·t, Γ11 = diag(2, 1), Γ12 = [[0, 0], [1, 0]],
     Γ21 = Γ12ᵀ, Γ22 = diag(1, 2). The vertex part is M_cd P with M_cd (Nc × Nv) having the
-    triangle's three vertices per row. All four blocks share one CSR pattern (with the diagonal),
-    fixed once per topology; `blocks` fills it with one np.bincount per block.
+    triangle's three vertices per row. All four blocks share one pattern (with the diagonal), so K
+    (2Nc × 2Nc, CSR) has a pattern fixed once per topology: row r of block row c holds block (c, 0)'s
+    entries of row r, then block (c, 1)'s. `matrix` fills it with one np.bincount; the rows of block
+    row c are the contiguous slice `row_slice(c)` of its data.
     """
 
     def __init__(self, topo):
@@ -157,36 +159,46 @@ class Operator:
         rows = np.concatenate([L, L, R, R, self.e_slot // 3, diag])
         cols = np.concatenate([L, R, L, R, self.sc[self.e_sten], diag])
         uniq, inv = np.unique(rows * nc + cols, return_inverse=True)
-        self.inv, self.nnz = inv.ravel(), len(uniq)
-        self.indices = (uniq % nc).astype(np.int32)
-        self.indptr = np.r_[0, np.cumsum(np.bincount(uniq // nc, minlength=nc))].astype(np.int32)
-    def blocks(self, geom, weights=None) -> dict:
-        """{(c, d): K_cd (CSR, Nc × Nc)} for `geom`; `weights`: P's weights in stencil order
-        (default geom.P's, see `split_weights`)."""
+        inv, nnz = inv.ravel(), len(uniq)
+        ind = uniq % nc
+        ptr = np.r_[0, np.cumsum(np.bincount(uniq // nc, minlength=nc))]
+        row, length = uniq // nc, np.diff(ptr)
+        # where entry p (row r) of block (c, d) sits in K's data: c·2nnz + 2 ptr[r] + d len[r] + (p − ptr[r])
+        within = np.arange(nnz) - ptr[row]
+        pos = [c * 2 * nnz + 2 * ptr[row] + d * length[row] + within for c in range(2) for d in range(2)]
+        self.slots = np.concatenate([q[inv] for q in pos])  # the terms of the four blocks, in K's data
+        self.nnz = 4 * nnz
+        self.indices = np.concatenate([np.concatenate([ind, ind + nc])[np.argsort(np.r_[pos[0], pos[1]])]] * 2).astype(np.int32)
+        self.indptr = np.r_[2 * ptr, 2 * nnz + 2 * ptr[1:]].astype(np.int32)
+
+    def data(self, geom, weights=None, sign: float = 1.0) -> np.ndarray:
+        """K's values (sign·K, in the fixed pattern) for `geom`; `weights`: P's weights in stencil
+        order (default geom.P's, see `split_weights`)."""
         fi = self.fi
         nx, ny, tx, ty = geom.normals[fi, 0], geom.normals[fi, 1], geom.tangents[fi, 0], geom.tangents[fi, 1]
         ex, ey, length = geom.e[fi, 0], geom.e[fi, 1], geom.lengths[fi]
         en, et = ex * nx + ey * ny, ex * tx + ey * ty
         alpha = (2 * nx * nx + ny * ny, nx * ny, nx * ny, nx * nx + 2 * ny * ny)
         gamma = (2 * nx * tx + ny * ty, ny * tx, nx * ty, nx * tx + 2 * ny * ty)
-        s0 = np.where(geom.a[fi] == self.f0, -1.0, 1.0)  # sign of vertex f0 in P_b − P_a
+        s0 = np.where(geom.a[fi] == self.f0, -sign, sign)  # sign of vertex f0 in P_b − P_a, times `sign`
         pdat = (_p_weights(geom.P, self.sv, self.sc) if weights is None else weights)[self.e_sten]
         zero = np.zeros(self.nc)
-        out = {}
-        for blk, cd in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
-            w2 = length * alpha[blk] / en
+        parts = []
+        for blk in range(4):
+            w2 = (sign * length / en) * alpha[blk]
             wt = (gamma[blk] - alpha[blk] * et / en) * s0
             M = np.bincount(self.m_slots, weights=np.concatenate([-wt, wt, wt, -wt]), minlength=3 * self.nc)
-            data = np.bincount(self.inv, weights=np.concatenate([w2, -w2, -w2, w2, M[self.e_slot] * pdat, zero]),
-                               minlength=self.nnz)
-            out[cd] = sp.csr_matrix((data, self.indices, self.indptr), shape=(self.nc, self.nc))
-        return out
+            parts += [w2, -w2, -w2, w2, M[self.e_slot] * pdat, zero]
+        return np.bincount(self.slots, weights=np.concatenate(parts), minlength=self.nnz)
+
+    def row_slice(self, c: int) -> slice:
+        """The part of K's data and indices holding block row c (the rows of traction component c)."""
+        return slice(int(self.indptr[c * self.nc]), int(self.indptr[(c + 1) * self.nc]))
 
     def matrix(self, geom, diagonal=None, weights=None) -> sp.csc_matrix:
         """K (2Nc × 2Nc, CSC) for `geom`, plus an optional diagonal (2Nc,) (tests, benchmarks)."""
-        b = self.blocks(geom, weights)
-        K = sp.bmat([[b[0, 0], b[0, 1]], [b[1, 0], b[1, 1]]], format="csc")
-        return K if diagonal is None else (K + sp.diags(np.asarray(diagonal, float))).tocsc()
+        K = sp.csr_matrix((self.data(geom, weights), self.indices, self.indptr), shape=(self.n, self.n))
+        return K.tocsc() if diagonal is None else (K + sp.diags(np.asarray(diagonal, float))).tocsc()
 
 
 _OPERATORS: dict = {}

@@ -321,10 +321,10 @@ class NonlocalCouplingTerm(FvTerm):
 
 
 class ViscousStress:
-    """What the four `ViscousStressTerm` blocks share: the topology's `stress.Operator` (index maps
-    fixed once), the periphery δ whose interface vertices interpolate side by side
-    (`stress.split_weights`; None: plain P), and the blocks of the current geometry, assembled once
-    per geometry (by the first block term built on it). `weights(geom)`: the interpolation weights
+    """What the two `ViscousStressTerm`s share: the topology's `stress.Operator` (index maps fixed
+    once), the periphery δ whose interface vertices interpolate side by side
+    (`stress.split_weights`; None: plain P), and −K's values for the current geometry, assembled
+    once per geometry (by the first term built on it). `weights(geom)`: the interpolation weights
     used, for the vertex velocities P β."""
 
     def __init__(self, topo, delta=None):
@@ -343,44 +343,61 @@ class ViscousStress:
 
             delta = np.zeros(self.topo.n_cells) if self.delta is None else self.delta
             self._w = split_weights(self.topo, geom, delta)[0]
-            self._blocks = self.op.blocks(geom, self._w)
+            self._data = self.op.data(geom, self._w, sign=-1.0)
             self._geom = geom
 
-    def blocks(self, geom) -> dict:
+    def values(self, geom) -> np.ndarray:
+        """−K's values in the operator's fixed pattern (FiPy's sign: the terms stand for −K β)."""
         self._update(geom)
-        return self._blocks
+        return self._data
 
     def weights(self, geom) -> np.ndarray:
         self._update(geom)
         return self._w
 
     def terms(self, beta):
-        """[[T00, T01], [T10, T11]]: the block terms for velocity components beta = (β1, β2)."""
-        return [[ViscousStressTerm(self, c, d, var=beta[d]) for d in range(2)] for c in range(2)]
+        """[T0, T1]: component c of ∇·σv for the velocity components beta = (β1, β2)."""
+        return [ViscousStressTerm(self, c, beta) for c in range(2)]
 
 
 class ViscousStressTerm(FvTerm):
-    """Component c of ∇·σv, σv = ∇β + ∇βᵀ (eq 2.4a), from velocity component d = `var`: the value
-    −K_cd β_d, per cell Σ_faces |f| (σv n)_c from the consistent face gradient on interior faces;
-    boundary faces carry no viscous traction (the load terms carry the boundary condition, D1).
-    Make the four with `ViscousStress(topo, delta).terms((β1, β2))`; the force balance is
-    `eq_x & eq_y`, eq_c = T_c0 + T_c1 + LoadTerm(load, c, var=β_c) == 0."""
+    """Component c of ∇·σv, σv = ∇β + ∇βᵀ (eq 2.4a): the value −(K_c0 β1 + K_c1 β2), per cell
+    Σ_faces |f| (σv n)_c from the consistent face gradient on interior faces; boundary faces carry
+    no viscous traction (the load terms carry the boundary condition, D1). It depends on both
+    components, so it lives in a coupled equation: its `var` is β_c, and FiPy builds it when it
+    builds equation c's columns of β_c, where it puts its whole row of blocks, K_c0 and K_c1 side by
+    side (the columns of β1 and β2; the coupled system's variables must be ordered (β1, β2)). Make
+    the two with `ViscousStress(topo, delta).terms((β1, β2))`; the force balance is `eq_x & eq_y`,
+    eq_c = T_c + LoadTerm(load, c, var=β_c) == 0. Why one term for both blocks: four block terms
+    cost FiPy four builds and two sparse sums a solve, ~4 ms at 5k cells (measured)."""
 
-    def __init__(self, stress: ViscousStress, c: int, d: int, var=None, scale=1.0):
-        super().__init__(var, scale)
-        self.stress, self.cd = stress, (int(c), int(d))
+    def __init__(self, stress: ViscousStress, c: int, beta, scale=1.0):
+        super().__init__(beta[int(c)], scale)
+        self.stress, self.c, self.beta = stress, int(c), tuple(beta)
 
-    def _system(self, var, geom, dt):
-        K = self.stress.blocks(geom)[self.cd]
-        return sp.csr_matrix((-K.data, K.indices, K.indptr), shape=K.shape), None
+    def _buildMatrix(self, var, SparseMatrix, boundaryConditions=(), dt=None, transientGeomCoeff=None,
+                     diffusionGeomCoeff=None):
+        mesh, c, op = var.mesh, self.c, self.stress.op
+        M = SparseMatrix(mesh=mesh)
+        rows, cols = M.matrix.shape if isinstance(M, _ScipyMatrix) else (0, 0)
+        if (rows, cols) != (op.n, op.n) or getattr(M, "varIndex", None) != c:
+            raise TypeError("ViscousStressTerm: solve it in the coupled equation eq_x & eq_y of the variables "
+                            "(beta1, beta2), in that order, with a scipy solver (fvcell.solvers.ViscousLU)")
+        data, sl, n = self.stress.values(mesh_geometry(mesh)), op.row_slice(c), op.nc
+        if self.coeff != 1.0:
+            data = self.coeff * data
+        eq = M.equationIndex  # the rows of this equation in the coupled system
+        ptr = op.indptr[c * n:(c + 1) * n + 1] - op.indptr[c * n]
+        indptr = np.concatenate([np.zeros(eq * n, ptr.dtype), ptr, np.full(rows - (eq + 1) * n, ptr[-1], ptr.dtype)])
+        M.matrix = sp.csr_matrix((data[sl], op.indices[sl], indptr), shape=(rows, cols))
+        return var, M, np.zeros(n)
 
     @property
     def _diffusionVars(self):
         return [self.var]
 
     def _getDiffusionGeomCoeff(self, var):
-        c, d = self.cd
-        return self._face_coeff(var, 1.0) if c == d else None  # the sign is what counts (n·Γ_cc·n ≥ 1)
+        return self._face_coeff(var, 1.0)  # the sign is what counts (n·Γ_cc·n ≥ 1)
 
 
 class ActiveStress:

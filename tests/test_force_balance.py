@@ -65,6 +65,37 @@ def test_index_map_assembly_equals_composed_operator(split):
         assert abs(K - Kref).max() <= 1e-12 * abs(Kref).max()
 
 
+
+@pytest.mark.parametrize("xi", [0.0, 0.5])
+def test_fipy_assembles_the_coupled_operator_from_the_two_component_terms(xi):
+    """The matrix FiPy assembles for eq_x & eq_y (one ViscousStressTerm per component, each putting
+    its row of blocks K_c0, K_c1 into the coupled system) is −K of the composed reference (− ξV with
+    friction, FiPy's stock ImplicitSourceTerm), on a moved mesh; to round-off (measured 0 / 4e-16)."""
+    d, topo, g = case(1000)
+    pts = d.points + 0.02 * np.column_stack([np.sin(3 * d.points[:, 1]), d.points[:, 0] ** 2])
+    mesh = FVMesh(pts, d.triangles, topo=topo)
+    delta = fb.periphery(mesh.geom.centres, L)
+    bal = fb.ForceBalance(mesh, Model(xi=xi), delta)
+    one = np.ones(topo.n_cells)
+    bal.solve(one, one)
+    A = bal.solver.matrix.matrix
+    Kref = reference_K(fb.consistent_geometry(topo, mesh.geom, delta))
+    V2 = np.r_[mesh.geom.volumes, mesh.geom.volumes]
+    assert abs(A + Kref + sp.diags(xi * V2)).max() <= 1e-13 * abs(Kref).max()
+
+
+def test_viscous_stress_term_outside_the_coupled_pair_is_refused():
+    from fipy import CellVariable
+
+    from fvcell.terms import ViscousStress
+
+    d, topo, g = case(1000)
+    mesh = FVMesh(d.points, d.triangles, topo=topo)
+    beta = (CellVariable(mesh=mesh, value=0.0), CellVariable(mesh=mesh, value=0.0))
+    T = ViscousStress(topo).terms(beta)
+    with pytest.raises(TypeError, match="coupled equation"):
+        (T[0] == 1.0).solve(var=beta[0])
+
 def test_split_interpolation_only_on_the_ring_and_linear_exact():
     d, topo, g = case(2500)
     delta = fb.periphery(g.centres, L)
@@ -312,6 +343,16 @@ def test_block_gmres_meets_the_true_residual_with_a_perturbed_preconditioner():
     assert ok and its >= 2 and np.all(np.linalg.norm(B - A @ X, axis=0) <= thr)
     X2, its2, ok2 = _block_gmres(lambda X: A @ X, lu.solve, B, X, thr, 40)
     assert ok2 and its2 == 0 and np.array_equal(X2, X)
+    # a column the start already solves is left out of the blocks: the preconditioner sees one column
+    widths = []
+
+    def prec(V):
+        widths.append(V.shape[1])
+        return lu.solve(V)
+
+    X3, its3, ok3 = _block_gmres(lambda X: A @ X, prec, B, np.column_stack([X[:, 0], np.zeros(n)]), thr, 40)
+    assert ok3 and its3 >= 2 and set(widths) == {1} and np.array_equal(X3[:, 0], X[:, 0])
+    assert np.all(np.linalg.norm(B - A @ X3, axis=0) <= thr)
     assert not _block_gmres(lambda X: A @ X, lu.solve, B, np.zeros_like(B), thr, 1)[2]
 
 
