@@ -316,7 +316,11 @@ class ViscousLU(_FvSolver):
     slower at 5k cells): K̂ = K + U Uᵀ pins β1, β2 of the leftmost cell and β2 of the rightmost;
     1ᵀK = 0 exactly, so λx,y = F/|Ω|; λrot makes the pinned values of K̂⁻¹(load − Bλ) vanish (then
     the pins carry no reaction and K β = load − Bλ); β is that solution projected V-orthogonally
-    off R. After a solve: `multiplier` λ (3,), `residual` ‖load − Kβ − Bλ‖/‖load‖, `refinements`
+    off R. The second right-hand side (−B_rot, for λrot) reaches β only times λrot, so its column
+    is solved to 1/(4|λrot|) times the first column's residual (λrot of the last solve); the warm
+    start usually meets that, and the preconditioner then sees one column (~0.7 of the cost of
+    two). The true residual decides: above `tolerance`, the solve is repeated at the strict
+    thresholds. After a solve: `multiplier` λ (3,), `residual` ‖load − Kβ − Bλ‖/‖load‖, `refinements`
     (GMRES iterations; 0: a fresh factor's direct solve met RTOL), `stats` (factorisations, reused).
 
     State and determinism: a solve's result depends only on (matrix, right-hand side, state), the
@@ -340,19 +344,21 @@ class ViscousLU(_FvSolver):
         self.pins, self.lu, self._x0, self.time = None, None, None, None
         self.multiplier, self.residual, self.refinements = np.zeros(3), np.nan, 0
 
-    def _factor_solve(self, L, pins, rhs, kind):
+    def _factor_solve(self, L, pins, rhs, kind, thr=None):
         """Solve L̂ X = rhs (2Nc, k) to relative residual `tolerance` per column, L̂ = L − Σ_pins e eᵀ
         (L̂ = −K̂, in FiPy's sign): GMRES preconditioned by the kept factor of the same kind, from
         the extrapolated previous solutions of that kind (warm start), else factorise L̂ afresh and
         start from its direct solve. L̂ is formed only
-        to factorise; a matvec applies it as L X minus the pinned entries of X."""
+        to factorise; a matvec applies it as L X minus the pinned entries of X. `thr`: absolute
+        residual thresholds per column instead (the rigid solve's, `_solve_`)."""
 
         def apply(X):
             Y = L @ X
             Y[pins] -= X[pins]
             return Y
 
-        thr = self.tolerance * np.linalg.norm(rhs, axis=0)
+        if thr is None:
+            thr = self.tolerance * np.linalg.norm(rhs, axis=0)
         if self.lu is not None and self.lu[0] == kind:
             x0 = self._guess(rhs, kind)
             X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, x0, thr, MAX_KRYLOV)
@@ -423,15 +429,27 @@ class ViscousLU(_FvSolver):
             B = vol2[:, None] * R
             force = -np.array([b[:nc].sum(), b[nc:].sum()])
             lam_t = force / geom.volumes.sum()  # 1ᵀK = 0: λx,y = F/|Ω|
-            X, its = self._factor_solve(L, self.pins, np.column_stack([b + B[:, :2] @ lam_t, -B[:, 2]]),
-                                        ("pinned", *self.pins))
-            u1, u2 = X[self.pins, 0], X[self.pins, 1]  # parallel 3-vectors; zero for a compatible load
-            lam_r = float(u1 @ u2 / (u2 @ u2))
-            z = X[:, 0] - lam_r * X[:, 1]
-            G = R.T @ (vol2[:, None] * R)
-            beta = z - R @ np.linalg.solve(G, R.T @ (vol2 * z))
-            lam = np.r_[lam_t, lam_r]
-            res = np.linalg.norm(b - L @ beta + B @ lam) / max(np.linalg.norm(b), 1e-300)
+            rhs = np.column_stack([b + B[:, :2] @ lam_t, -B[:, 2]])
+            norms = np.linalg.norm(rhs, axis=0)
+            strict = self.tolerance * norms
+            # The rotation column enters β times λrot (5e-8–4e-7 on the paper's scenes): its
+            # residual may be 1/(4|λrot|) times the first column's (λrot of the last solve).
+            # The true residual below decides; a miss re-solves at the strict thresholds.
+            lam_prev = abs(float(self.multiplier[2]))
+            loose = strict.copy()
+            if lam_prev > 0:
+                loose[1] = max(strict[1], 0.25 * strict[0] / lam_prev)
+            for thr in (loose, strict) if loose[1] > strict[1] else (strict,):
+                X, its = self._factor_solve(L, self.pins, rhs, ("pinned", *self.pins), thr)
+                u1, u2 = X[self.pins, 0], X[self.pins, 1]  # parallel 3-vectors; zero for a compatible load
+                lam_r = float(u1 @ u2 / (u2 @ u2))
+                z = X[:, 0] - lam_r * X[:, 1]
+                G = R.T @ (vol2[:, None] * R)
+                beta = z - R @ np.linalg.solve(G, R.T @ (vol2 * z))
+                lam = np.r_[lam_t, lam_r]
+                res = np.linalg.norm(b - L @ beta + B @ lam) / max(np.linalg.norm(b), 1e-300)
+                if res <= self.tolerance:
+                    break
         self.multiplier, self.residual, self.refinements = lam, float(res), its
         self._setConvergence(suite="scipy", code=0, iterations=its, residual=res)
         return beta

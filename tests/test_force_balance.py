@@ -221,6 +221,46 @@ def test_kept_factor_is_reused_on_a_moving_mesh_with_equal_accuracy():
     assert kept.stats == {"factorisations": 1, "reused": 3}
 
 
+
+def test_rotation_column_is_solved_only_as_far_as_beta_needs(monkeypatch):
+    """The rotation right-hand side enters β times λrot (~1e-7 here), so its column may keep a
+    residual 1/(4|λrot|) times the first's: on a mesh moved by 2e-2 P β a step, 4 of the kept
+    factor's 9 preconditioner calls in steps 2–7 see one column (none would without it), and β,
+    λ still match a fresh factor's direct solve at residual <= RTOL (measured: <= 2e-11 of
+    max|β|; the rotational load B λrot within 8e-3 of RTOL‖load‖)."""
+    import fvcell.solvers as solvers
+    from fvcell.solvers import ViscousLU
+
+    widths, real = [], solvers._block_gmres
+
+    def spy(apply, prec, B, X0, thr, maxit):
+        def counted(V):
+            widths.append(V.shape[1])
+            return prec(V)
+        return real(apply, counted, B, X0, thr, maxit)
+
+    monkeypatch.setattr(solvers, "_block_gmres", spy)
+    d, topo, g = case(2500)
+    ra, rm = polarized_state(g)
+    delta = fb.periphery(g.centres, L)
+    m = Model(load="paper-weak-form")
+    kept, pts, later = ViscousLU(), d.points.copy(), []
+    for step in range(8):
+        g1 = geometry(topo, pts)
+        widths.clear()
+        warm = fb.solve(topo, g1, ra, rm, delta, m, solver=kept)
+        if step > 1:  # from the third solve on, the warm start extrapolates
+            later += widths
+        cold = fb.solve(topo, g1, ra, rm, delta, m)
+        assert warm.residual <= RTOL
+        assert np.abs(warm.beta - cold.beta).max() <= 1e-10 * np.abs(cold.beta).max()
+        # the removed rotational load B_rot λrot agrees to the solve's tolerance of the load
+        b_rot = np.linalg.norm(np.r_[g1.volumes, g1.volumes] * fb.rigid_modes(g1)[:, 2])
+        assert abs(warm.multiplier[2] - cold.multiplier[2]) * b_rot <= 0.1 * RTOL * np.linalg.norm(warm.load)
+        pts = pts + 2e-2 * (g1.P @ warm.beta)
+    assert later.count(1) >= 3, later
+
+
 def moving_sequence(n, steps, solver, tau=1e-3, reset_at=None):
     """β, λ of `steps` force-balance solves on a mesh moved by x += τ P β, with `solver`
     (reset() before step `reset_at`)."""
