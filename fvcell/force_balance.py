@@ -91,10 +91,9 @@ class ForceBalance:
             raise RuntimeError("ForceBalance: FiPy ordered the coupled variables other than (beta1, beta2)")
         self.solver = solver if solver is not None else ViscousLU(rigid=model.xi == 0)
 
-    def solve(self, rho_a=None, rho_m=None, delta=None, t=None) -> Velocity:
+    def solve(self, rho_a=None, rho_m=None, delta=None) -> Velocity:
         """β on the mesh as it is now, for cell states ρa, ρm (ignored with a prescribed load) and,
-        if given, a new δ (the current-radius periphery). `t`: the time of this state, if known; the
-        solver's warm start extrapolates the last solutions in it (`solvers.ViscousLU`)."""
+        if given, a new δ (the current-radius periphery)."""
         from .fvmesh import refresh_terms
 
         t0 = time.perf_counter()
@@ -105,8 +104,6 @@ class ForceBalance:
         if isinstance(self.force, ActiveStress):
             self.force.set_state(rho_a, rho_m, self.delta)
         refresh_terms(self.equation)
-        if hasattr(self.solver, "time"):
-            self.solver.time = t
         self.equation.solve(solver=self.solver)
         geom = self.mesh.geom
         beta = np.column_stack([np.asarray(b.value) for b in self.beta])

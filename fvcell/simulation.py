@@ -106,7 +106,7 @@ class ForceBalanceFlow:
     def __call__(self, level: Level) -> Flow:
         if self.balance is None or self.balance.mesh.geom is not level.geom:
             raise RuntimeError("ForceBalanceFlow: not attached to a mesh at this level (give it to a Stepper)")
-        v = self.balance.solve(level.rho_a, level.rho_m, self.delta(level), t=level.t)
+        v = self.balance.solve(level.rho_a, level.rho_m, self.delta(level))
         limit = residual_limit(self.tolerance)
         if not (v.residual <= limit) or not np.all(np.isfinite(v.beta)):
             raise force_balance_error(v, level, limit)

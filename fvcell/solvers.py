@@ -48,6 +48,9 @@ from .stress import rigid_modes
 RTOL = 1e-10
 MAX_KRYLOV = 12  # GMRES iterations (preconditioned by the kept factor) before refactorising
 REFACTOR_AFTER = 4  # a kept factor whose solve needed more iterations than this is dropped after the solve
+# The rotation right-hand side's residual may be ROTATION_SHARE/|λrot| times the load's (`ViscousLU`):
+# it reaches β times λrot, so its share of β's residual is then at most ROTATION_SHARE of the tolerance.
+ROTATION_SHARE = 0.25
 # Transport solve tolerance: relative residual of BiCGSTAB. Why 1e-12, not the round-off floor: the
 # last three decades cost a third of the iterations at 5k cells and stall at 4e-15–1e-14 on fine
 # meshes (34–49 iterations at 20k), for a change of ρ ~1e-12 relative, 1e7 below the discretisation
@@ -63,7 +66,13 @@ TRANSPORT_RTOL = 1e-12
 # 268 three or four of 977) and takes 1–2 with the tie (698 one, 52 two of 755, this version's run).
 VISCOUS_PER_RTOL = 1e-4
 TRANSPORT_PER_RTOL = 1e-6
-EXTRAPOLATE = 2  # warm start: the polynomial of this degree through the last solutions (0: the last one)
+# Warm start: the minimal-residual combination of the last KEEP solutions of the same system
+# (Fischer 1998, projection onto previous solutions for successive right-hand sides; `_start`). Why 5:
+# on the paper-uniform run at 2k cells the median initial residual over solves 50–400 is
+# 2e-10 for the former quadratic extrapolation, 1e-10 over the last 3 solutions, 1e-11 over the
+# last 5 and 2e-12 over the last 8: at 5 most solves start below RTOL, and each further solution
+# costs one matvec a step.
+KEEP = 5
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
 
@@ -245,7 +254,7 @@ def _add_to_diagonal(A, rows, value):
     return A + sp.csr_matrix((np.full(len(rows), value), (rows, rows)), shape=A.shape)
 
 
-def _block_gmres(apply, prec, B, X0, thr, maxit):
+def _block_gmres(apply, prec, B, X0, thr, maxit, R0=None):
     """Right-preconditioned GMRES for the k columns of A X = B at once (one `prec` and one `apply`
     on an (n, k') block per iteration, k' the columns not yet converged at the start of the cycle;
     independent Krylov spaces, modified Gram–Schmidt), from X0, until ‖B_j − A X_j‖₂ <= thr_j for
@@ -253,10 +262,11 @@ def _block_gmres(apply, prec, B, X0, thr, maxit):
     the true one to round-off, ~1e-12 relative here, far below the thresholds; the caller computes
     the true residual of its result). A column that X0 already solves costs nothing: with the warm
     start, the rotation right-hand side of the force balance often is one (a triangular solve of one
-    column costs ~0.7 of one of two). Returns (X, iterations, converged); iterations 0 when X0
+    column costs ~0.7 of one of two). R0: B − A X0 if the caller has it (the warm start's, computed
+    with the same matvecs), saving one. Returns (X, iterations, converged); iterations 0 when X0
     already meets thr. Deterministic: the result depends only on the arguments."""
     X = X0.copy()
-    R = B - apply(X)
+    R = B - apply(X) if R0 is None else R0.copy()
     rn = np.linalg.norm(R, axis=0)
     its = 0
     while not np.all(rn <= thr):
@@ -303,12 +313,12 @@ def _block_gmres(apply, prec, B, X0, thr, maxit):
 class ViscousLU(_FvSolver):
     """The force balance as FiPy assembles it, L β = b with L = −K (−ξV): SuperLU of K̂, kept and
     reused while the mesh moves as the preconditioner of GMRES (`_block_gmres`, both right-hand
-    sides at once) to a relative residual of `tolerance` (default RTOL) per right-hand side, from the last three
-    solutions extrapolated quadratically (EXTRAPOLATE; in the solve's `time` when the caller sets
-    it before solving, as `force_balance.ForceBalance.solve` does; refactorised when a solve needs more than
-    REFACTOR_AFTER iterations, or does not converge in MAX_KRYLOV). A factor costs ~60 triangular
-    solves at 5k cells; on the paper's runs one factor serves hundreds of steps at 0–2 iterations. The geometry (rigid modes, volumes) is read from the
-    variables' mesh.
+    sides at once) to a relative residual of `tolerance` (default RTOL) per right-hand side, from the
+    minimal-residual combination of the last KEEP solutions (`_start`; refactorised when a solve
+    needs more than REFACTOR_AFTER iterations, or does not converge in MAX_KRYLOV). A factor costs
+    ~60 triangular solves at 5k cells; on the paper's runs one factor serves hundreds of steps at
+    0–2 iterations, most of them 0 past the first steps. The geometry (rigid modes, volumes) is
+    read from the variables' mesh.
 
     rigid=True (ξ = 0, D2): the bordered system [[K, B], [Bᵀ, 0]] (β, λ) = (load, 0), B = V R,
     R = `rigid_modes`, yields the zero-mean, zero-mean-rotation velocity and removes the load's
@@ -317,14 +327,14 @@ class ViscousLU(_FvSolver):
     1ᵀK = 0 exactly, so λx,y = F/|Ω|; λrot makes the pinned values of K̂⁻¹(load − Bλ) vanish (then
     the pins carry no reaction and K β = load − Bλ); β is that solution projected V-orthogonally
     off R. The second right-hand side (−B_rot, for λrot) reaches β only times λrot, so its column
-    is solved to 1/(4|λrot|) times the first column's residual (λrot of the last solve); the warm
-    start usually meets that, and the preconditioner then sees one column (~0.7 of the cost of
-    two). The true residual decides: above `tolerance`, the solve is repeated at the strict
+    is solved to ROTATION_SHARE/|λrot| times the first column's residual (λrot of the last solve);
+    the warm start meets that with one or two kept solutions, where the tolerance would need more
+    (a matvec each), and a preconditioner call then sees one column. The true residual decides: above `tolerance`, the solve is repeated at the strict
     thresholds. After a solve: `multiplier` λ (3,), `residual` ‖load − Kβ − Bλ‖/‖load‖, `refinements`
     (GMRES iterations; 0: a fresh factor's direct solve met RTOL), `stats` (factorisations, reused).
 
     State and determinism: a solve's result depends only on (matrix, right-hand side, state), the
-    state being the kept factor, the pins and the last three solutions with their times (warm start); no timing or
+    state being the kept factor, the pins, λrot and the last KEEP solutions (warm start); no timing or
     other outside input enters. `reset()` drops that state (checkpoints: a reset solver and a fresh
     one give bitwise-identical results from then on).
     """
@@ -341,7 +351,7 @@ class ViscousLU(_FvSolver):
         The result of a solve depends only on (matrix, right-hand side, this state), so a solver
         reset at a checkpoint and a fresh solver (as a run restored from that checkpoint makes)
         give bitwise-identical results from then on. `stats` (counters only) are kept."""
-        self.pins, self.lu, self._x0, self.time = None, None, None, None
+        self.pins, self.lu, self._x0 = None, None, None
         self.multiplier, self.residual, self.refinements = np.zeros(3), np.nan, 0
 
     def _factor_solve(self, L, pins, rhs, kind, thr=None):
@@ -353,15 +363,16 @@ class ViscousLU(_FvSolver):
         residual thresholds per column instead (the rigid solve's, `_solve_`)."""
 
         def apply(X):
-            Y = L @ X
+            # column by column: scipy's kernel for several vectors is 2x slower than two of one
+            Y = L @ X if X.ndim == 1 else np.column_stack([L @ X[:, j] for j in range(X.shape[1])])
             Y[pins] -= X[pins]
             return Y
 
         if thr is None:
             thr = self.tolerance * np.linalg.norm(rhs, axis=0)
         if self.lu is not None and self.lu[0] == kind:
-            x0 = self._guess(rhs, kind)
-            X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, x0, thr, MAX_KRYLOV)
+            x0, r0 = self._start(apply, rhs, kind, thr)
+            X, its, ok = _block_gmres(apply, self.lu[1].solve, rhs, x0, thr, MAX_KRYLOV, r0)
             if ok:
                 self.stats["reused"] += 1
                 if its > REFACTOR_AFTER:  # slow: factorise afresh next time
@@ -380,31 +391,59 @@ class ViscousLU(_FvSolver):
         self._remember(X, kind)
         return X, its
 
-    def _guess(self, rhs, kind):
-        """Warm start: the last EXTRAPOLATE + 1 solutions of this kind (fewer if fewer are kept)
-        extrapolated by the polynomial through them (the mesh and the state move smoothly from
-        step to step), or zero. The polynomial is in the solve's `time` when the caller sets it
-        (Lagrange weights at the actual times: an adaptive run's steps vary by up to 2x from one to
-        the next, and equal-spacing weights then miss by a multiple of the change), else in the
-        solve count (equal spacing)."""
+    def _start(self, apply, rhs, kind, thr):
+        """Warm start, per column j: x = D c minimising ‖rhs_j − L̂ D c‖₂ over the span of the last
+        KEEP solutions of this kind (none kept: zero). D holds them as backward differences
+        (x¹, x¹ − x², x¹ − 2x² + x³, …, most recent first): graded in size (~1, τ, τ², … of the
+        solution's change), so the coefficients stay O(1) and D c loses no digits to cancellation,
+        which a combination of the solutions themselves would (theirs reach 1e9 along the small
+        directions). L̂ D is orthonormalised column by column (modified Gram–Schmidt, twice), and
+        columns are added only while the residual is above 0.5 thr_j, so a column that the last
+        solution already meets costs one matvec. Contains the polynomial extrapolation through
+        the same solutions at any step sizes (adaptive runs), so it never starts worse than that.
+        Returns (X0, its residual rhs − L̂ X0, as the projections left it: equal to the true one to
+        round-off, ~1e-12 relative here; the caller's true residual of the result decides)."""
         k, xs = self._x0 if self._x0 is not None else (None, [])
-        if k != kind or not xs or xs[0][1].shape != rhs.shape:
-            return np.zeros_like(rhs)
-        ts = [t for t, _ in xs]
-        if self.time is not None and all(t is not None for t in ts) and len(set(ts + [self.time])) == len(ts) + 1:
-            coef = [np.prod([(self.time - ts[m]) / (ts[j] - ts[m]) for m in range(len(ts)) if m != j])
-                    for j in range(len(ts))]
-        else:
-            coef = {1: (1.0,), 2: (2.0, -1.0), 3: (3.0, -3.0, 1.0)}[len(xs)]
-        x = coef[0] * xs[0][1]
-        for c, (_, xk) in zip(coef[1:], xs[1:]):
-            x += c * xk
-        return x
+        X0, R0 = np.zeros_like(rhs), rhs.copy()
+        if k != kind or not xs or xs[0].shape != rhs.shape:
+            return X0, R0
+        for j in range(rhs.shape[1]):
+            diffs = [x[:, j] for x in xs]
+            r = rhs[:, j].copy()
+            Q, basis, R, z = [], [], np.zeros((len(xs), len(xs))), []
+            for i in range(len(xs)):
+                d = diffs[0]
+                diffs = [a - b for a, b in zip(diffs, diffs[1:])]  # the next order of differences
+                w = apply(d)
+                w0 = np.linalg.norm(w)
+                h = np.zeros(len(Q))
+                for _ in range(2):
+                    for m, q in enumerate(Q):
+                        a = q @ w
+                        w = w - a * q
+                        h[m] += a
+                nw = np.linalg.norm(w)
+                if not nw > 1e-13 * w0:  # no new direction (the kept solutions are dependent)
+                    continue
+                n = len(Q)
+                R[:n, n], R[n, n] = h, nw
+                Q.append(w / nw)
+                basis.append(d)
+                z.append(Q[-1] @ r)
+                r = r - z[-1] * Q[-1]
+                if np.linalg.norm(r) <= 0.5 * thr[j]:
+                    break
+            if Q:
+                n = len(Q)
+                c = np.linalg.solve(R[:n, :n], np.array(z))  # upper triangular, n <= KEEP
+                X0[:, j] = np.column_stack(basis) @ c
+            R0[:, j] = r
+        return X0, R0
 
     def _remember(self, X, kind):
         k, xs = self._x0 if self._x0 is not None else (None, [])
-        keep = xs[:EXTRAPOLATE] if k == kind and xs and xs[0][1].shape == X.shape else []
-        self._x0 = (kind, [(self.time, X.copy())] + keep)
+        keep = xs[:KEEP - 1] if k == kind and xs and xs[0].shape == X.shape else []
+        self._x0 = (kind, [X.copy()] + keep)
 
     def _solve_(self, L, x, b):
         # Worked in FiPy's sign, L = −K (−ξV) and b = −load; SuperLU's pivoting is by magnitude and
@@ -438,7 +477,7 @@ class ViscousLU(_FvSolver):
             lam_prev = abs(float(self.multiplier[2]))
             loose = strict.copy()
             if lam_prev > 0:
-                loose[1] = max(strict[1], 0.25 * strict[0] / lam_prev)
+                loose[1] = max(strict[1], ROTATION_SHARE * strict[0] / lam_prev)
             for thr in (loose, strict) if loose[1] > strict[1] else (strict,):
                 X, its = self._factor_solve(L, self.pins, rhs, ("pinned", *self.pins), thr)
                 u1, u2 = X[self.pins, 0], X[self.pins, 1]  # parallel 3-vectors; zero for a compatible load

@@ -224,41 +224,45 @@ def test_kept_factor_is_reused_on_a_moving_mesh_with_equal_accuracy():
 
 def test_rotation_column_is_solved_only_as_far_as_beta_needs(monkeypatch):
     """The rotation right-hand side enters β times λrot (~1e-7 here), so its column may keep a
-    residual 1/(4|λrot|) times the first's: on a mesh moved by 2e-2 P β a step, 4 of the kept
-    factor's 9 preconditioner calls in steps 2–7 see one column (none would without it), and β,
-    λ still match a fresh factor's direct solve at residual <= RTOL (measured: <= 2e-11 of
-    max|β|; the rotational load B λrot within 8e-3 of RTOL‖load‖)."""
+    residual ROTATION_SHARE/|λrot| times the first's. On a mesh moved by 2e-2 P β a step, solves
+    3–8 then cost fewer matvecs in the warm start than at the strict threshold (ROTATION_SHARE = 0;
+    measured 40 against 46), and β, λ still match a fresh factor's direct solve at residual
+    <= RTOL (measured: <= 2e-11 of max|β|; the rotational load B λrot within 1e-2 of RTOL‖load‖)."""
     import fvcell.solvers as solvers
     from fvcell.solvers import ViscousLU
 
-    widths, real = [], solvers._block_gmres
+    counts, real = [], solvers.ViscousLU._start
 
-    def spy(apply, prec, B, X0, thr, maxit):
-        def counted(V):
-            widths.append(V.shape[1])
-            return prec(V)
-        return real(apply, counted, B, X0, thr, maxit)
+    def spy(self, apply, rhs, kind, thr):
+        def counted(X):
+            counts.append(1)
+            return apply(X)
+        return real(self, counted, rhs, kind, thr)
 
-    monkeypatch.setattr(solvers, "_block_gmres", spy)
+    monkeypatch.setattr(solvers.ViscousLU, "_start", spy)
     d, topo, g = case(2500)
     ra, rm = polarized_state(g)
     delta = fb.periphery(g.centres, L)
     m = Model(load="paper-weak-form")
-    kept, pts, later = ViscousLU(), d.points.copy(), []
-    for step in range(8):
-        g1 = geometry(topo, pts)
-        widths.clear()
-        warm = fb.solve(topo, g1, ra, rm, delta, m, solver=kept)
-        if step > 1:  # from the third solve on, the warm start extrapolates
-            later += widths
-        cold = fb.solve(topo, g1, ra, rm, delta, m)
-        assert warm.residual <= RTOL
-        assert np.abs(warm.beta - cold.beta).max() <= 1e-10 * np.abs(cold.beta).max()
-        # the removed rotational load B_rot λrot agrees to the solve's tolerance of the load
-        b_rot = np.linalg.norm(np.r_[g1.volumes, g1.volumes] * fb.rigid_modes(g1)[:, 2])
-        assert abs(warm.multiplier[2] - cold.multiplier[2]) * b_rot <= 0.1 * RTOL * np.linalg.norm(warm.load)
-        pts = pts + 2e-2 * (g1.P @ warm.beta)
-    assert later.count(1) >= 3, later
+    matvecs, share0 = {}, solvers.ROTATION_SHARE
+    for share in (share0, 0.0):
+        monkeypatch.setattr(solvers, "ROTATION_SHARE", share)
+        kept, pts, n = ViscousLU(), d.points.copy(), 0
+        for step in range(8):
+            g1 = geometry(topo, pts)
+            counts.clear()
+            warm = fb.solve(topo, g1, ra, rm, delta, m, solver=kept)
+            n += len(counts) if step > 1 else 0  # from the third solve on, the start combines
+            cold = fb.solve(topo, g1, ra, rm, delta, m)
+            assert warm.residual <= RTOL
+            assert np.abs(warm.beta - cold.beta).max() <= 1e-10 * np.abs(cold.beta).max()
+            # the removed rotational load B_rot λrot agrees to the solve's tolerance of the load
+            b_rot = np.linalg.norm(np.r_[g1.volumes, g1.volumes] * fb.rigid_modes(g1)[:, 2])
+            assert abs(warm.multiplier[2] - cold.multiplier[2]) * b_rot <= 0.1 * RTOL * np.linalg.norm(warm.load)
+            pts = pts + 2e-2 * (g1.P @ warm.beta)
+        matvecs[share] = n
+    print(f"\nwarm-start matvecs, solves 3–8: {matvecs}")
+    assert matvecs[share0] < matvecs[0.0]
 
 
 def moving_sequence(n, steps, solver, tau=1e-3, reset_at=None):
@@ -545,29 +549,31 @@ def test_fast_path_equals_converged_fipy_sweeps(load, xi):
     assert np.array_equal(fast.net_force, slow.net_force) or np.allclose(fast.net_force, slow.net_force, atol=1e-15)
 
 
-def test_warm_start_extrapolates_in_time_at_uneven_steps():
-    """ViscousLU's warm start is the polynomial through the last three solutions at their times
-    (`ForceBalance.solve(t=...)`): for a load quadratic in t, solved at uneven times (step ratios
-    0.5 and 2, as an adaptive run takes), the fourth solve starts from the exact β and needs 0
-    GMRES iterations; without times (equal-spacing weights) the guess is off by a multiple of the
-    change and it needs >= 1. Measured: 0 against 1."""
+def test_warm_start_is_exact_for_a_load_polynomial_in_time(monkeypatch):
+    """ViscousLU starts from the minimal-residual combination of the last KEEP = 5 solutions: for a
+    load cubic in t, solved at uneven times (step ratios 0.5, 2 and 3, as an adaptive run takes),
+    β(t) is a cubic in t, so from the fifth solve on the start is exact and needs 0 GMRES
+    iterations (its residual below RTOL); over the last 3 solutions only (the span the former
+    quadratic extrapolation used) it needs >= 1. Measured: 0 against 1."""
+    import fvcell.solvers as solvers
     from fvcell.terms import PrescribedForce
 
     d = disk_mesh(800)
     mesh = FVMesh.from_disk(d)
     x, y = mesh.geom.centres.T
     V = mesh.geom.volumes
-    base = np.column_stack([V * np.sin(2 * x), V * np.cos(3 * y)])
-    lin = np.column_stack([V * x * y, -V * x])
-    quad = np.column_stack([V * (x * x - y), V * np.sin(y)])
-    times = (0.0, 0.01, 0.015, 0.025)
+    parts = [np.column_stack([V * np.sin(2 * x), V * np.cos(3 * y)]), np.column_stack([V * x * y, -V * x]),
+             np.column_stack([V * (x * x - y), V * np.sin(y)]), np.column_stack([V * y ** 3, V * x * x])]
+    times = (0.0, 0.01, 0.015, 0.025, 0.055, 0.06)
     out = {}
-    for timed in (True, False):
-        force = PrescribedForce(base)
+    for keep in (5, 3):
+        monkeypatch.setattr(solvers, "KEEP", keep)
+        force = PrescribedForce(parts[0])
         bal = fb.ForceBalance(mesh, Model(), np.zeros(len(V)), load=force)
+        its = []
         for t in times:
-            force.load = base + t * lin + t * t * quad
-            v = bal.solve(t=t if timed else None)
-        out[timed] = v.iterations
-    print(f"\nGMRES iterations of the 4th solve: {out[True]} with times, {out[False]} without")
-    assert out[True] == 0 and out[False] >= 1
+            force.load = sum(p * t ** k for k, p in enumerate(parts))
+            its.append(bal.solve().iterations)
+        out[keep] = its[4:]
+    print(f"\nGMRES iterations of the 5th and 6th solves: {out[5]} over 5 solutions, {out[3]} over 3")
+    assert out[5] == [0, 0] and min(out[3]) >= 1
