@@ -357,8 +357,8 @@ class ViscousLU(_FvSolver):
     def _factor_solve(self, L, pins, rhs, kind, thr=None):
         """Solve L̂ X = rhs (2Nc, k) to relative residual `tolerance` per column, L̂ = L − Σ_pins e eᵀ
         (L̂ = −K̂, in FiPy's sign): GMRES preconditioned by the kept factor of the same kind, from
-        the extrapolated previous solutions of that kind (warm start), else factorise L̂ afresh and
-        start from its direct solve. L̂ is formed only
+        the minimal-residual combination of the previous solutions of that kind (`_start`), else
+        factorise L̂ afresh and start from its direct solve. L̂ is formed only
         to factorise; a matvec applies it as L X minus the pinned entries of X. `thr`: absolute
         residual thresholds per column instead (the rigid solve's, `_solve_`)."""
 

@@ -373,7 +373,7 @@ class ViscousStressTerm(FvTerm):
 
     def __init__(self, stress: ViscousStress, c: int, beta, scale=1.0):
         super().__init__(beta[int(c)], scale)
-        self.stress, self.c, self.beta = stress, int(c), tuple(beta)
+        self.stress, self.c = stress, int(c)
 
     def _buildMatrix(self, var, SparseMatrix, boundaryConditions=(), dt=None, transientGeomCoeff=None,
                      diffusionGeomCoeff=None):
