@@ -66,7 +66,8 @@ def parser() -> argparse.ArgumentParser:
     m = sub.add_parser("mesh", help="write a unit-disk mesh to a file meshio reads (.vtu, .vtk, .msh, ...)")
     m.add_argument("--cells", type=str, default=str(_DEF.cells),
                    help=f"target number of triangles, {MIN_CELLS} to {MAX_CELLS} (default {_DEF.cells})")
-    m.add_argument("--l", type=str, default="0.8", help="radius of the vertex ring (periphery, D4), 0 < l < 1")
+    m.add_argument("--l", type=str, default="0.8", help="radius of the vertex ring (periphery, D4), 0.05 <= l <= 1 - h/2 "
+                   "(h the mesh spacing: 0.98 at 5000 cells)")
     m.add_argument("--out", default="disk.vtu", help="output file; the format follows the extension (meshio: .vtu, "
                    ".vtk, .msh, ...; .xdmf needs h5py)")
     sub.add_parser("scenes", help="list the scenes")
@@ -120,14 +121,16 @@ def _check_mesh_out(path) -> str:
 
 
 def _mesh_cmd(args) -> int:
-    from .mesh import disk_mesh, quality, write_mesh
+    from .mesh import disk_mesh, quality, ring_range, write_mesh
 
     cells = _number("--cells", args.cells, int)
     if not (MIN_CELLS <= cells <= MAX_CELLS):
         raise InputError(f"--cells {args.cells}: out of range: allowed {MIN_CELLS} <= cells <= {MAX_CELLS}")
     ell = _number("--l", args.l)
-    if not (0 < ell < 1):
-        raise InputError(f"--l {args.l}: out of range: allowed 0 < l < 1")
+    lo, hi = ring_range(cells)
+    if not (lo <= ell <= hi):
+        raise InputError(f"--l {args.l}: out of range for {cells} cells: allowed {lo:g} <= l <= {hi:.4f} "
+                         "(1 - h/2, h the mesh spacing)")
     out = _check_mesh_out(args.out)
     d = disk_mesh(cells, l=ell)
     write_mesh(out, d)

@@ -64,6 +64,13 @@ def _spacing(cells: int) -> float:
     return float(np.sqrt(4 * np.pi / (np.sqrt(3) * cells)))
 
 
+def ring_range(cells: int) -> tuple[float, float]:
+    """The radii l the vertex ring of disk_mesh(cells) may have: 0.05 <= l <= 1 - h/2. The ring
+    needs room for its flanking rows: within h/3.5 of the boundary the relaxation breaks it at 20k
+    and 60k cells (h/3 holds at 200 to 60k, measured); at 0.05 it is still a ring of 8 vertices."""
+    return 0.05, 1.0 - _spacing(cells) / 2
+
+
 def _circle(n: int, r: float, offset: float) -> np.ndarray:
     t = offset + 2 * np.pi * np.arange(n) / n
     return r * np.stack([np.cos(t), np.sin(t)], 1)
@@ -78,8 +85,10 @@ def disk_mesh(cells: int, l: float = 0.8, iterations: int = 80, flank: bool = Tr
     """
     if not (MIN_CELLS <= cells <= MAX_CELLS):
         raise ValueError(f"parameter 'cells' = {cells!r} is out of range: allowed {MIN_CELLS} <= cells <= {MAX_CELLS}")
-    if not (0 < l < 1):
-        raise ValueError(f"parameter 'l' = {l!r} is out of range: allowed 0 < l < 1")
+    lo, hi = ring_range(cells)
+    if not (lo <= l <= hi):
+        raise ValueError(f"parameter 'l' = {l!r} is out of range for {cells} cells: allowed {lo:g} <= l <= {hi:.4f} "
+                         f"(1 - h/2, h = {_spacing(cells):.4f} the mesh spacing)")
     t0 = time.perf_counter()
     h = _spacing(cells)
     nb, nl = max(12, round(2 * np.pi / h)), max(8, round(2 * np.pi * l / h))

@@ -72,7 +72,7 @@ BOUNDS = {
     "eta1": Bound(0, 1e6, "myosin contraction coefficient, sigma_myo"),
     "eta2": Bound(0, 1e6, "actin protrusion coefficient, sigma_poly"),
     "rho_tot": Bound(0, 1e4, "total actin, eq 2.4c", closed_lo=False),
-    "l": Bound(0, 1, "periphery radius of delta, D4", closed_lo=False, closed_hi=False),
+    "l": Bound(0.05, 1, "periphery radius of delta, D4 (and 1 - l at least half a mesh spacing: fvcell.mesh.disk_mesh)", closed_hi=False),
     "xi": Bound(0, 1e6, "cell-substrate friction coefficient, D2"),
     "epsilon": Bound(0, 1, "amplitude of the initial perturbation, D5", closed_hi=False),
     "seed": Bound(0, 2**63 - 1, "seed of the initial perturbation, D5"),

@@ -29,7 +29,9 @@ EXE = [sys.executable, "-m", "fvcell"]
     ({"eta1": -0.02}, "parameter 'eta1' = -0.02 is out of range: allowed 0 <= eta1 <= 1e+06"),
     ({"xi": -1}, "parameter 'xi' = -1.0 is out of range: allowed 0 <= xi <= 1e+06"),
     ({"rho_tot": 0}, "parameter 'rho_tot' = 0.0 is out of range: allowed 0 < rho_tot <= 10000"),
-    ({"l": 1.2}, "parameter 'l' = 1.2 is out of range: allowed 0 < l < 1"),
+    ({"l": 1.2}, "parameter 'l' = 1.2 is out of range: allowed 0.05 <= l < 1"),
+    ({"l": 7e-254}, "parameter 'l' = 7e-254 is out of range: allowed 0.05 <= l < 1"),   # found by test_inputs
+    ({"l": 0.95, "cells": 300}, "parameter 'l' = 0.95 is out of range for 300 cells: allowed 0.05 <= l <= 0.9222"),
     ({"dt": 0}, "parameter 'dt' = 0.0 is out of range: allowed 1e-08 <= dt <= 1"),
     ({"dt": -1e-3}, "parameter 'dt' = -0.001 is out of range: allowed 1e-08 <= dt <= 1"),
     ({"t_end": 1e-4}, "parameter 't_end' = 0.0001 is out of range: allowed t_end >= dt = 0.001"),
