@@ -43,7 +43,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from fvcell.sweep_metrics import EARLY, PROMINENCE, first_peak  # noqa: F401  (events after the t < 0.1 transient)
@@ -88,9 +88,8 @@ class Plan:
     xtol: float                 # brentq's tolerance in ρtot (threshold)
     boundary_xtol: float
     loads: tuple = LOADS
-    polar_event_cells: tuple = ()   # paper-polarized at ρtot = 10 on these meshes (its switch), fvcell at the
-    #   fixed step base.dt: with --rtol its first step (τ0 ≈ 3e-5) fails the ρ ≥ −1e-8 check on ≥ 2k cells
-    #   (the non-orthogonal diffusion undershoots the jump of ρa(0) at x = 0 by O(τ)), and τ/4 retries cannot help
+    polar_event_cells: tuple = ()   # paper-polarized at ρtot = 10 on these meshes (its switch), at event_rtol
+    #   like event_cells (with the smoothed front of decision D9; the paper's jump needed fixed steps)
 
 
 FULL = Plan(t_end=4.0, t_checks=(1.0, 2.0, 4.0), rho_sweep=tuple(float(r) for r in range(3, 19)),
@@ -357,8 +356,8 @@ def _points(plan: Plan):
             pts.append(("polarized", spec(m, plan.base, rho_tot=rho, scene=POLARIZED, t_end=plan.t_end)))
         for fct in plan.polar_eta1:
             pts.append(("polarized", spec(m, plan.base, eta1=fct, scene=POLARIZED, t_end=plan.t_end)))
-        for c in plan.polar_event_cells:   # fvcell at fixed steps: see Plan.polar_event_cells
-            pts.append(("polar-events", spec(m, replace(plan.base, cells=c, rtol=0.0), scene=POLARIZED,
+        for c in plan.polar_event_cells:
+            pts.append(("polar-events", spec(m, Res(c, plan.event_rtol, plan.base.dt), scene=POLARIZED,
                                              t_end=plan.t_end)))
     return pts
 

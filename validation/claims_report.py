@@ -364,8 +364,8 @@ def report(res, out, cmd, load=""):
     pfail = [e for e in res["evaluations"] if e["scene"] == "paper-polarized" and e["status"] != "ok"]
     pev = list({e["key"]: e for e in pev + ok_runs(res["evaluations"], "polarized", rho_tot=10.0, eta1=1.0)}.values())
     if pev:
-        L += ["paper-polarized, ρtot = 10: the actin switch and the speed against the mesh (fvcell at the fixed step "
-              f"τ = {plan.base.dt:g}, sbdf2-newton, and with rtol {plan.base.rtol:g} at {plan.base.cells} cells).", "",
+        L += ["paper-polarized, ρtot = 10: the actin switch and the speed against the mesh (fvcell with rtol "
+              f"{plan.event_rtol:g}, sbdf2-newton, and with rtol {plan.base.rtol:g} at {plan.base.cells} cells).", "",
               "| method | cells | steps | switch time (grid 0.01) | ∫ρa drop after switch | β_x(4) | change(4) | wall [s] |",
               "|---|---|---|---|---|---|---|---|"]
         for e in sorted(pev, key=lambda e: (e["method"], e["cells"], bool(e.get("fixed")))):
