@@ -119,7 +119,9 @@ class Workers:
     - otherwise a `SingleThreadPool(workers)` (workers default: the CPU count), replaced by a new
       one if a worker dies (a dead process breaks a ProcessPoolExecutor for good).
 
-    A LocalCluster started here gets `distributed.scheduler.allowed-failures = 0`, so that a task
+    A LocalCluster started here runs without the workers' statistical profiler (it samples the task
+    thread every 10 ms for a dashboard this cluster does not have) and gets
+    `distributed.scheduler.allowed-failures = 0`, so that a task
     whose worker dies comes back at once as KilledWorker and `fvcell.batch.Runner` retries it once,
     alone, as for the local pool; a remote scheduler keeps its own setting (Dask's default, 3 more
     tries). Dask tasks are submitted with pure=False: a retried point is a new task, not the
@@ -143,7 +145,11 @@ class Workers:
         except ImportError:
             raise ValueError("--dask needs the distributed package: pip install 'fvcell[dask]'") from None
         if self.dask == "local":
-            self._config = dask.config.set({"distributed.scheduler.allowed-failures": 0})
+            # the worker's statistical profiler samples the task thread's stack every 10 ms, for a
+            # dashboard this cluster does not have; measured: a 300-cell run took 5.9 s in a worker
+            # with it against 3.5 s in the local pool (benchmarks/sweep_throughput.py)
+            self._config = dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                                            "distributed.worker.profile.enabled": False})
             self._config.__enter__()
             n = self.workers or os.cpu_count() or 1
             self._cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
