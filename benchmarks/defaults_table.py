@@ -96,7 +96,7 @@ def versus_fem(n, load):
     return float(area), float(np.max(np.hypot(cx, cy)))
 
 
-def report(out: Path):
+def report(out: Path, note: str = ""):
     rows = done()
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     lines = ["# The defaults on both paper scenes, both loads, 1k to 20k cells", "",
@@ -104,7 +104,7 @@ def report(out: Path):
              "rtol 1e-3, dt_max 2e-2, sbdf2-newton). Regenerate with `python benchmarks/defaults_table.py fvcell`, "
              "`... fem` and `... report` (one BLAS thread); table written from the results of commit "
              f"{commit}. Polarized: the largest difference from the FEM reference at the same size (the paper's "
-             "fixed τ = 1e-3) over t ∈ [0, 4], area relative, centroid absolute.", "",
+             "fixed τ = 1e-3) over t ∈ [0, 4], area relative, centroid absolute." + (f" {note}" if note else ""), "",
              "| scene | load | cells | completed | steps | wall (s) | area(0) → area(4) | centroid x at 4 | vs FEM: area, centroid |",
              "|---|---|---|---|---|---|---|---|---|"]
     for scene in SCENES:
@@ -130,9 +130,10 @@ def main(argv=None) -> int:
     ap.add_argument("mode", choices=("fvcell", "fem", "report"))
     ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "performance" / "defaults.md")
+    ap.add_argument("--note", default="", help="report: a sentence on how the timings were taken (the load)")
     a = ap.parse_args(argv)
     if a.mode == "report":
-        report(a.out)
+        report(a.out, a.note)
         return 0
     have = done()
     for n in a.sizes:
