@@ -281,9 +281,13 @@ def make_copy(source: str, dest: Path) -> str:
 FAILED = re.compile(r"^(FAILED|ERROR) (\S+)", re.M)
 
 
-def run_tests(copy: Path, tests, timeout: float) -> dict:
+def run_tests(copy: Path, tests, timeout: float, serial: bool = True) -> dict:
+    """The subset in the copy with -x. serial (-n 0, overriding the suite's xdist addopts) keeps the
+    subset's order, so the test named is the first that fails, and stops at once: under xdist -x
+    waits for the tests already handed to the workers (a mutation caught by the first test took 382 s).
+    The baseline only has to pass, so it may run on every core."""
     env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
-    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests]
+    cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *(["-n", "0"] if serial else []), *tests]
     t0 = time.perf_counter()
     try:
         p = subprocess.run(cmd, cwd=copy, env=env, capture_output=True, text=True, timeout=timeout)
@@ -383,7 +387,7 @@ def main(argv=None):
         if a.no_baseline:
             baseline = {"returncode": 0, "failed": None, "seconds": 0.0, "tail": "skipped"}
         else:
-            baseline = run_tests(copy, tests, a.timeout)
+            baseline = run_tests(copy, tests, a.timeout, serial=False)
             print(f"baseline: returncode {baseline['returncode']} ({baseline['seconds']:.0f} s) {baseline['tail']}", flush=True)
         rows = check(muts, copy, tests, a.timeout, log=lambda s: print(s, flush=True))
     command = "nice -n 10 python benchmarks/mutations.py" + (f" --source {a.source}" if a.source != "worktree" else "") \
