@@ -20,7 +20,7 @@ import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 from scipy.sparse.linalg import expm_multiply
 
-from fvcell import control
+from fvcell import checkpoint, control, growth
 from fvcell.cli import main
 from fvcell.geometry import Topology
 from fvcell.kinetics import reaction, rho_cyt
@@ -208,14 +208,14 @@ def test_adaptive_error_follows_the_tolerance(adaptive_run):
 
 @pytest.mark.parametrize("cells, t_end, rtol, scheme, every, kill", [
     ("300", "0.3", "1e-4", "sbdf2-stiff", 20, 47),
-    ("1000", "3.25", "1e-3", "sbdf2-newton", 95, 100)])
+    ("1000", "3.25", "1e-3", "sbdf2-newton", 100, 205)])
 def test_resumed_adaptive_run_equals_an_uninterrupted_one(tmp_path, monkeypatch, cells, t_end, rtol, scheme, every,
                                                           kill):
     """A run killed after its checkpoint at step `every` or 2·every (no failure handling: a
     KeyboardInterrupt) and resumed continues with the same steps as the run that was never stopped.
-    In the second run the growth bound (`fvcell.growth`) sets steps 94–107 of 109 (the pre-switch
-    drift), and the checkpoint at step 95 falls between two sweeps of its estimate (age 1), so the
-    estimate's vector, λ and age must all be restored."""
+    In the second run (255 steps with the default dt_max) the growth estimate (`fvcell.growth`)
+    sweeps from step 199 on (the pre-switch drift), and the checkpoint at step 200 falls between
+    two sweeps (age 1, asserted), so the estimate's vector, λ and age must all be restored."""
     args = ["run", "--cells", cells, "--t-end", t_end, "--rtol", rtol, "--scheme", scheme, "--quiet",
             "--set", f"checkpoint_every={every}"]
     assert main([*args, "--out", str(tmp_path / "whole")]) == 0
@@ -230,6 +230,9 @@ def test_resumed_adaptive_run_equals_an_uninterrupted_one(tmp_path, monkeypatch,
     with pytest.raises(KeyboardInterrupt):
         main([*args, "--out", str(tmp_path / "cut")])
     monkeypatch.setattr(Stepper, "attempt", real)
+    if scheme == "sbdf2-newton":   # the premise: the checkpoint lies between two sweeps of a live estimate
+        kept = checkpoint.policy_state(checkpoint.load(tmp_path / "cut")[0])
+        assert 0 < int(kept["growth_age"]) < growth.REFRESH and np.isfinite(kept["growth_lam"])
     assert main(["run", "--resume", str(tmp_path / "cut"), "--quiet"]) == 0
     a = np.loadtxt(tmp_path / "whole" / "series.csv", delimiter=",", skiprows=1)
     b = np.loadtxt(tmp_path / "cut" / "series.csv", delimiter=",", skiprows=1)
