@@ -27,9 +27,13 @@ def docs_folder(sub: str = "") -> Path | None:
     return None
 
 
+CODE = ("fvcell", "validation", "pyproject.toml")   # what makes a report's numbers
+
+
 def code_version() -> str:
     """"commit abc1234" of the checkout the code runs from (", with uncommitted changes" if its
-    tracked files differ), the date (UTC); "code: not a git checkout" where there is none."""
+    code differs: fvcell/, validation/ or pyproject.toml, not the reports a study is writing), the
+    date (UTC); "code: not a git checkout" where there is none."""
     import subprocess
     import time
 
@@ -38,7 +42,7 @@ def code_version() -> str:
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
                               timeout=10)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", *CODE], cwd=root,
                                capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return f"Code: not a git checkout; {when}."
