@@ -188,7 +188,8 @@ MUTATIONS = [
              "the error estimate against level n itself, not the extrapolation of n−1 and n (control.local_error)"),
     Mutation("stepper-flow-failure-retried", "fvcell/stepper.py",
              "lev, err.check, retry=False) from err", "lev, err.check, retry=True) from err",
-             "a failure of level n's own flow retried at smaller steps (stepper.flow_now)"),
+             "a failure of level n's own flow retried at smaller steps (stepper.flow_now; the run loop computes "
+             "that flow for the series first, so the test drives ErrorControl.advance directly)"),
     Mutation("checkpoint-history-step", "fvcell/checkpoint.py",
              'float(state["prev_dt"]))', '2.0 * float(state["prev_dt"]))',
              "the restored history's step τ_{n−1} doubled (checkpoint.restore)"),
@@ -234,6 +235,7 @@ TESTS = [
     "tests/test_reliability.py::test_mid_run_failure_stops_with_step_time_and_keeps_outputs",
     "tests/test_reliability.py::test_tangled_mesh_stops_cleanly",
     "tests/test_reliability.py::test_a_non_finite_velocity_is_named_and_not_retried",
+    "tests/test_reliability.py::test_the_controller_stops_at_once_when_the_levels_own_flow_fails",
     "tests/test_stability.py::test_period_two_check_on_given_mass_sequences",
     "tests/test_model.py::test_run_writes_every_output",
     "tests/test_adaptive.py::test_adaptive_error_follows_the_tolerance",

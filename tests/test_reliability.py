@@ -463,6 +463,36 @@ def test_a_non_finite_velocity_is_named_and_not_retried(monkeypatch):
     assert "DT_MIN" not in msg
 
 
+def test_the_controller_stops_at_once_when_the_levels_own_flow_fails(monkeypatch):
+    """The step-size policy that the run uses, driven on a level whose flow is not computed yet
+    (the loop computes it for the series first; a user driving the stepper need not): a non-finite
+    velocity of level n does not depend on the step, so `ErrorControl.advance` stops at the first
+    try (one force-balance solve), naming the check, instead of shrinking the step to DT_MIN."""
+    from dataclasses import replace
+
+    from fvcell import control
+    from fvcell.simulation import initial_stepper, make_setup
+    from fvcell.stepper import StepFailure
+
+    setup = make_setup("paper-uniform", cells=300)
+    stepper = initial_stepper(setup)
+    policy = control.policy(setup.params.numerics, setup.params.model)
+    assert isinstance(policy, control.ErrorControl)   # the default
+    real, calls = force_balance.ForceBalance.solve, []
+
+    def nan_flow(self, *a, **k):
+        calls.append(1)
+        v = real(self, *a, **k)
+        return replace(v, vertex=v.vertex * np.nan)
+
+    stepper.flow_cache = None
+    monkeypatch.setattr(force_balance.ForceBalance, "solve", nan_flow)
+    with pytest.raises(StepFailure) as err:
+        policy.advance(stepper)
+    assert err.value.check == "finite" and len(calls) == 1, (err.value, len(calls))
+    assert "DT_MIN" not in str(err.value) and stepper.level.n == 0
+
+
 def test_the_polarized_jump_names_positivity_not_a_guess():
     """The paper's literal half-disk jump (front_width = 0) on the 5000-cell mesh: the consistent
     gradient's vertex values undershoot next to the jump and the first step leaves rho_a < 0 at
