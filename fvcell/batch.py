@@ -9,9 +9,10 @@ run their points through.
     for outcome in runner.results():          # in the order they finish; submit() may be called here
         ...
 
-The runner keeps at most as many tasks in the executor as it has workers (`pool.capacity`) and the
-rest in its own queue, so it knows which tasks were running when a worker died: only those are
-suspects, and each is run again alone, so that a second death is its own.
+The runner keeps at most as many tasks in the executor as it has workers (`pool.window`; on Dask one
+more per worker, queued there) and the rest in its own queue, so it knows which tasks were in the
+executor when a worker died: only those are suspects, and each is run again alone, so that a second
+death is its own.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from concurrent.futures import FIRST_COMPLETED, BrokenExecutor, wait
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from .pool import capacity
+from .pool import capacity, window
 
 log = logging.getLogger("fvcell.sweep")
 
@@ -71,7 +72,7 @@ class Runner:
     """Submit tasks (`submit`), collect their outcomes (`results`). `retries`: how many times a task
     whose worker died is run again (alone). `restart()`: returns a new executor when the current
     one is broken (a local process pool), or None if it cannot be replaced (then the tasks left are
-    failed outcomes). `window`: the most tasks in the executor at once (default: its capacity)."""
+    failed outcomes). `window`: the most tasks in the executor at once (default: `pool.window`)."""
 
     def __init__(self, executor, *, retries: int = 1, restart=None, window=None):
         self.executor, self.retries, self._restart, self._window = executor, retries, restart, window
@@ -80,17 +81,19 @@ class Runner:
         self._seq = itertools.count()
         self._alone = False   # the task running is a suspect, alone: nothing else starts beside it
         self._broken = False  # the executor broke: replace it once its last futures are back
+        self._cap = math.inf  # tasks the executor runs at once (known at the first _fill)
 
     def submit(self, key, fn, spec) -> None:
         self._queue.append(_Task(key, fn, spec, next(self._seq)))
 
     @property
     def running(self) -> int:
-        return len(self._running)
+        """Tasks running: those in the executor, up to its capacity (a Dask worker holds its next one)."""
+        return min(len(self._running), self._cap)
 
     @property
     def waiting(self) -> int:
-        return len(self._queue) + len(self._solo)
+        return len(self._queue) + len(self._solo) + len(self._running) - self.running
 
     def _start(self, task: _Task) -> None:
         try:
@@ -112,7 +115,8 @@ class Runner:
             self._start(self._solo.popleft())
             return
         self._alone = False
-        cap = self._window or capacity(self.executor) or math.inf
+        cap = self._window or window(self.executor) or math.inf
+        self._cap = capacity(self.executor) or cap
         while self._queue and len(self._running) < cap:
             self._start(self._queue.popleft())
 

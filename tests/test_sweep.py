@@ -124,6 +124,28 @@ def _task(spec):
     return kind * 2
 
 
+def test_a_dask_worker_holds_its_next_task_and_progress_counts_only_the_running():
+    """On Dask the runner keeps one more task per worker in the executor (pool.window: 2 for one
+    single-thread worker, the local pool's 1 for one process), so a worker never waits for the
+    round trip to the client; the progress line's `running` still counts only what runs."""
+    from fvcell.pool import capacity, window
+
+    with Workers(1) as local:
+        assert window(local.executor) == capacity(local.executor) == 1
+    with Workers(1, dask="local") as w:
+        assert capacity(w.executor) == 1 and window(w.executor) == 2
+        r = Runner(w.executor)
+        for k in range(4):
+            r.submit(k, time.sleep, 0.3)
+        seen, done = [], 0
+        for out in r.results(tick=0.05):
+            seen.append((r.running, r.waiting, len(r._running)))
+            done += out is not None
+    assert done == 4
+    assert max(s[2] for s in seen) == 2, seen        # one running, one queued at the worker
+    assert max(s[0] for s in seen) == 1 and seen[0][:2] == (1, 3), seen   # the first tick: 1 runs, 3 to go
+
+
 def test_a_worker_that_dies_is_retried_once_alone_then_failed(tmp_path):
     with Workers(2) as w:
         runner = Runner(w.executor, restart=w.restart)
