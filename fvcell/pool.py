@@ -129,7 +129,8 @@ class Workers:
       one if a worker dies (a dead process breaks a ProcessPoolExecutor for good).
 
     A LocalCluster started here runs without the workers' statistical profiler (it samples the task
-    thread every 10 ms for a dashboard this cluster does not have) and gets
+    thread every 10 ms for a dashboard this cluster does not have) and without the nanny's
+    MALLOC_TRIM_THRESHOLD_ (5-6 % slower runs), and gets
     `distributed.scheduler.allowed-failures = 0`, so that a task
     whose worker dies comes back at once as KilledWorker and `fvcell.batch.Runner` retries it once,
     alone, as for the local pool; a remote scheduler keeps its own setting (Dask's default, 3 more
@@ -156,9 +157,12 @@ class Workers:
         if self.dask == "local":
             # the worker's statistical profiler samples the task thread's stack every 10 ms, for a
             # dashboard this cluster does not have; measured: a 300-cell run took 5.9 s in a worker
-            # with it against 3.5 s in the local pool (benchmarks/sweep_throughput.py)
+            # with it against 3.5 s in the local pool (benchmarks/sweep_throughput.py). The nanny's
+            # MALLOC_TRIM_THRESHOLD_=65536 (returning freed memory to the OS at once) made the same
+            # runs 5-6 % slower in one process (0.857-0.875 s against 0.815-0.824 s); None unsets it.
             self._config = dask.config.set({"distributed.scheduler.allowed-failures": 0,
-                                            "distributed.worker.profile.enabled": False})
+                                            "distributed.worker.profile.enabled": False,
+                                            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
             self._config.__enter__()
             n = self.workers or os.cpu_count() or 1
             self._cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
