@@ -115,8 +115,9 @@ class Runner:
             self._start(self._solo.popleft())
             return
         self._alone = False
-        cap = self._window or window(self.executor) or math.inf
-        self._cap = capacity(self.executor) or cap
+        n = capacity(self.executor)   # asked once: on Dask it is a call to the scheduler
+        cap = self._window or window(self.executor, n) or math.inf
+        self._cap = n or cap
         while self._queue and len(self._running) < cap:
             self._start(self._queue.popleft())
 

@@ -110,12 +110,13 @@ def capacity(executor):
     return None
 
 
-def window(executor):
-    """How many tasks to keep in `executor`: its capacity, and for a Dask cluster twice that, so
-    that each worker holds its next task when it finishes one. (A task's round trip through Dask's
-    scheduler to the client and back left the worker idle ~15 ms a task: 40 tasks of 0.2 s took 8.6 s
-    on one worker against 8.0 s in the local pool, whose queue already holds the next call.)"""
-    n = capacity(executor)
+def window(executor, n=None):
+    """How many tasks to keep in `executor`: its capacity `n` (asked if not given), and for a Dask
+    cluster twice that, so that each worker holds its next task when it finishes one. (A task's
+    round trip through Dask's scheduler to the client and back left the worker idle ~15 ms a task:
+    40 tasks of 0.2 s took 8.6 s on one worker against 8.0 s in the local pool, whose queue already
+    holds the next call.)"""
+    n = capacity(executor) if n is None else n
     return 2 * n if n and getattr(executor, "_client", None) is not None else n
 
 
