@@ -11,7 +11,8 @@ them) and writing every series.csv, sweep.csv and the figure. Runs per minute = 
 With --repeats R the four configurations are run R times in turn (local 1, Dask 1, local 2, Dask 2,
 then again), so that a change of the machine's load hits all of them alike; the JSON has every
 measurement and the median of each. Targets (issue 32): 2 workers ≥ 1.8 × one; Dask's overhead
-≤ 5 % against the local pool (1 − its runs per minute / the pool's, at the same worker count).
+≤ 5 % against the local pool (1 − its runs per minute / the pool's, at the same worker count; also
+given paired by repeat, the median over repeats of each repeat's own ratio).
 Measure on an otherwise idle machine with at least 2 cores: the JSON records the load average.
 """
 from __future__ import annotations
@@ -73,11 +74,18 @@ def main(argv=None) -> int:
                measurements=runs, runs_per_minute=med,
                speedup_local=med["local-2"] / med["local-1"], speedup_dask=med["dask-2"] / med["dask-1"],
                dask_overhead={str(w): 1 - med[f"dask-{w}"] / med[f"local-{w}"] for w in (1, 2)},
+               # the same from each repeat's pair (run one after the other), which a drift of the
+               # machine's speed between repeats does not tilt; the median of the repeats
+               dask_overhead_paired={str(w): statistics.median(
+                   1 - d["runs_per_minute"] / l["runs_per_minute"]
+                   for l in runs for d in runs if (l["kind"], d["kind"]) == ("local", "dask")
+                   and l["workers"] == d["workers"] == w and l["repeat"] == d["repeat"]) for w in (1, 2)},
                targets=dict(speedup=">= 1.8", dask_overhead="<= 0.05"))
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(out, indent=1))
     print(f"speed-up with 2 workers: local {out['speedup_local']:.2f}, Dask {out['speedup_dask']:.2f}; Dask's "
-          f"overhead: {out['dask_overhead']['1']:+.1%} (1 worker), {out['dask_overhead']['2']:+.1%} (2); {a.out}")
+          f"overhead: {out['dask_overhead']['1']:+.1%} (1 worker), {out['dask_overhead']['2']:+.1%} (2); paired by "
+          f"repeat: {out['dask_overhead_paired']['1']:+.1%}, {out['dask_overhead_paired']['2']:+.1%}; {a.out}")
     return 0
 
 

@@ -161,9 +161,17 @@ class Workers:
             # with it against 3.5 s in the local pool (benchmarks/sweep_throughput.py). The nanny's
             # MALLOC_TRIM_THRESHOLD_=65536 (returning freed memory to the OS at once) made the same
             # runs 5-6 % slower in one process (0.857-0.875 s against 0.815-0.824 s); None unsets it.
+            # The event loops' periodic work (the 20 ms tick, the 0.5 s system monitor, the 0.1 s
+            # memory monitor, the scheduler's 0.1 s work stealing) shares the two cores with the
+            # runs; at 1 s (stealing off: each worker holds its own next task already) the same 40
+            # runs on 2 workers took 13.52-13.54 s against 13.83-13.85 s (the local pool: 12.86 s).
             self._config = dask.config.set({"distributed.scheduler.allowed-failures": 0,
                                             "distributed.worker.profile.enabled": False,
-                                            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None})
+                                            "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                                            "distributed.admin.tick.interval": "1s",
+                                            "distributed.admin.system-monitor.interval": "1s",
+                                            "distributed.worker.memory.monitor-interval": "1s",
+                                            "distributed.scheduler.work-stealing": False})
             self._config.__enter__()
             n = self.workers or os.cpu_count() or 1
             self._cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
