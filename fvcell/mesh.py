@@ -67,7 +67,8 @@ def _spacing(cells: int) -> float:
 def ring_range(cells: int) -> tuple[float, float]:
     """The radii l the vertex ring of disk_mesh(cells) may have: 0.05 <= l <= 1 - h/2. The ring
     needs room for its flanking rows: within h/3.5 of the boundary the relaxation breaks it at 20k
-    and 60k cells (h/3 holds at 200 to 60k, measured); at 0.05 it is still a ring of 8 vertices."""
+    and 60k cells (h/3 holds at 200 to 60k, measured; 0.05, 0.8 and 1 − h/2 make meshes at 100k and
+    120k); at 0.05 it is still a ring of 8 vertices."""
     return 0.05, 1.0 - _spacing(cells) / 2
 
 

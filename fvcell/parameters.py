@@ -30,7 +30,7 @@ PERIPHERIES = ("material", "current-radius")
 SCHEMES = ("sbdf2", "sbdf2-stiff", "sbdf2-newton")
 EXTRAPOLATIONS = ("auto", "lagged", "linear")
 RTOL_RANGE = (1e-10, 0.1)
-MIN_CELLS, MAX_CELLS = 200, 60_000
+MIN_CELLS, MAX_CELLS = 200, 120_000
 MAX_FIXED_STEPS = 10**8
 # The paper's own time stepping (eqs 3.38–3.40): 2-SBDF at the fixed step dt. `fvcell run
 # --paper-stepping`, `fvcell.run(**PAPER_STEPPING)`. The defaults are error-controlled steps instead.

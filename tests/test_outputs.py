@@ -279,7 +279,7 @@ def test_bad_output_paths_name_the_option(tmp_path, capsys, monkeypatch):
     cases = [
         (["run", "--out", "FILE", "--quiet"], "--out FILE: is a file, not a folder"),
         (["run", "--out", "FILE/sub", "--quiet"], f"--out FILE/sub: {tmp_path / 'FILE'} is a file"),
-        (["mesh", "--cells", "0"], "--cells 0: out of range: allowed 200 <= cells <= 60000"),
+        (["mesh", "--cells", "0"], "--cells 0: out of range: allowed 200 <= cells <= 120000"),
         (["mesh", "--cells", "1e3.5"], "--cells '1e3.5': not a number"),
         (["mesh", "--l", "1.5"], "--l 1.5: out of range for 5000 cells: allowed 0.05 <= l <= 0.9810"),
         (["mesh", "--cells", "300", "--l", "0.95"], "--l 0.95: out of range for 300 cells: allowed 0.05 <= l <= 0.9222"),

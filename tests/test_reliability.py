@@ -36,7 +36,7 @@ EXE = [sys.executable, "-m", "fvcell"]
     ({"dt": -1e-3}, "parameter 'dt' = -0.001 is out of range: allowed 1e-08 <= dt <= 1"),
     ({"t_end": 1e-4}, "parameter 't_end' = 0.0001 is out of range: allowed t_end >= dt = 0.001"),
     ({"t_end": 0.0105, "rtol": 0}, "is not a whole number of steps of dt = 0.001"),
-    ({"cells": 10}, "parameter 'cells' = 10 is out of range: allowed 200 <= cells <= 60000"),
+    ({"cells": 10}, "parameter 'cells' = 10 is out of range: allowed 200 <= cells <= 120000"),
     ({"cells": 10**6}, "parameter 'cells' = 1000000 is out of range"),
     ({"cells": 1000.5}, "parameter 'cells': 1000.5 is not an integer"),
     ({"output_every": 0}, "parameter 'output_every' = 0 is out of range: allowed 1 <= output_every <= 1000000000"),
