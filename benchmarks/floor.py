@@ -24,8 +24,9 @@ row). On the level reached, the floor is the sum of, each the minimum of `--repe
 
 The multiple `step / floor` says how much the step spends above that (Krylov iterations, FiPy's
 glue, the checks, the mesh motion); the LU fill and factorisation times say what keeping a factor
-costs. Peak memory: `ru_maxrss` of the size's process, and (peak − the same process's resident size
-before the mesh was made) per cell. Writes results/benchmarks/floor.json.
+costs. Peak memory: `ru_maxrss` of the size's process after the timed steps (the run's; the floor's
+fresh factors come after), and (that peak − the same process's resident size before the mesh was
+made) per cell. Writes results/benchmarks/floor.json.
 """
 from __future__ import annotations
 
@@ -87,6 +88,7 @@ def one_size(cells: int, steps: int, repeat: int) -> dict:
         st.step()
     step_ms = 1e3 * (time.perf_counter() - t0) / steps
     split = {k: 1e3 * v / steps for k, v in sorted(st.timings.items())}
+    peak_run = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # before the floor's own factors
 
     lev, topo, model = st.level, setup.topo, setup.params.model
     f = st.flow_now()
@@ -126,7 +128,7 @@ def one_size(cells: int, steps: int, repeat: int) -> dict:
     return {"cells": int(topo.n_cells), "steps": steps, "ms_per_step": step_ms, "split_ms_per_step": split,
             "floor_ms": floor, "floor_total_ms": total, "multiple_of_floor": step_ms / total,
             "lu_fill_nnz": fill, "lu_factorisation_ms": factor,
-            "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+            "peak_rss_run_mb": peak_run, "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
             "rss_before_mesh_mb": rss0}
 
 
@@ -146,13 +148,13 @@ def main(argv=None) -> int:
     for n in a.sizes:
         cmd = [sys.executable, __file__, "--one", str(n), "--repeat", str(a.repeat)] + (["--steps", str(a.steps)] if a.steps else [])
         r = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
-        r["memory_per_cell_kb"] = 1024 * (r["peak_rss_mb"] - r["rss_before_mesh_mb"]) / r["cells"]
+        r["memory_per_cell_kb"] = 1024 * (r["peak_rss_run_mb"] - r["rss_before_mesh_mb"]) / r["cells"]
         rows.append(r)
         fl = r["floor_ms"]
         print(f"{r['cells']:>7} cells: step {r['ms_per_step']:.1f} ms (" +
               ", ".join(f"{k} {v:.1f}" for k, v in r["split_ms_per_step"].items()) +
               f"); floor {r['floor_total_ms']:.1f} ms (" + ", ".join(f"{k} {v:.1f}" for k, v in fl.items()) +
-              f"); {r['multiple_of_floor']:.2f} x floor; peak {r['peak_rss_mb']:.0f} MB, "
+              f"); {r['multiple_of_floor']:.2f} x floor; run's peak {r['peak_rss_run_mb']:.0f} MB, "
               f"{r['memory_per_cell_kb']:.1f} kB/cell", flush=True)
     growth = [(b["ms_per_step"] / a_["ms_per_step"]) ** (1 / __import__("math").log2(b["cells"] / a_["cells"]))
               for a_, b in zip(rows, rows[1:])]
