@@ -39,6 +39,12 @@ def _stability():
     return stability
 
 
+def _error_budget():
+    from . import error_budget
+
+    return error_budget
+
+
 def _claims():
     from . import claims_cli
 
@@ -57,6 +63,8 @@ SUBCOMMANDS = {
                   "prediction", _stability),
     "claims": ("the paper's claims as numbers, both methods: expansion against rho_tot, the shrink threshold (brentq), "
                "contraction against eta1, the events after t = 2, the polarized speed", _claims),
+    "error-budget": ("the area rate's error at t = 0 against the exact solution, split into the boundary vertices' "
+                     "reconstruction and the solve, with a quadratic-boundary what-if", _error_budget),
 }
 
 

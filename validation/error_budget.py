@@ -1,0 +1,166 @@
+"""Where fvcell's area error starts: the budget of the area rate dA/dt at t = 0 against the exact
+solution (issue 33).
+
+    python -m validation error-budget [--sizes 1000 2000 5000 10000 20000] [--out docs/validation]
+
+For uniform ρa = ρm = 1 on the unit disk (ξ = 0) the force balance has the exact radial solution
+β = u(r) e_r of `analytic.radial_velocity` (linear inside the ring r = l, A r + B/r outside, a kink
+at r = l from the jump of f = δ η2 ρa − η1 ρm). The mesh moves its vertices with v = P β (P the
+cell-to-vertex weighted least-squares planes, split at the ring, `stress.split_weights`), so the
+polygon's area changes at the rate
+
+    Ȧ(v) = Σ_boundary faces |f| n·(v_a + v_b)/2        (exact for a polygon whose vertices move with v).
+
+Against Ȧ(β_exact at the vertices) = 2 u(1) A_polygon, the relative error splits exactly into
+- reconstruction: Ȧ(P β_exact(centres)) − Ȧ(β_exact(vertices)), P applied to the exact cell values
+  (the boundary vertices' one-sided planes missing the curvature of A r + B/r);
+- solve: Ȧ(P (β − β_exact(centres))), the cell-centred solution's error as P carries it. With
+  δ ≡ 1 (no ring) the exact β is linear and the discrete one equals it to round-off (reported), so
+  this share is the active stress's jump at r = l;
+and the polygon itself: 2 u(1) A_polygon against the circle's 2π u(1) (a factor that cancels in
+A(t)/A(0)). Also the velocity error at t = 0 (relative, volume-weighted L2 at the cell centres).
+
+A what-if, not fvcell's method: the boundary vertices' values from a weighted least-squares
+quadratic through the cells within two rings of the vertex (`quadratic_boundary_rows`), exact for
+quadratic fields, in place of P's rows for the vertex motion only. Writes error-budget.md and
+error-budget.json to --out.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+OUT = Path(__file__).resolve().parents[1] / "docs" / "validation"
+LOADS = ("total-stress", "paper-weak-form")
+
+
+def add_arguments(p):
+    p.add_argument("--sizes", type=int, nargs="+", default=[1000, 2000, 5000, 10000, 20000])
+    p.add_argument("--out", type=Path, default=OUT)
+
+
+def quadratic_boundary_rows(topo, points, centres, vertices) -> sp.csr_matrix:
+    """(Nv × Nc) rows for `vertices` (the other rows empty): the value at the vertex of the weighted
+    least-squares quadratic c0 + c·dx + dxᵀ H dx through the values at the centres of the cells within
+    two cell rings of the vertex (cells sharing a vertex with a cell at the vertex), weights 1/|dx|².
+    Exact for quadratic fields. Batched over the vertices (the stencils padded with zero weights)."""
+    nc, nv = topo.n_cells, len(points)
+    VC = sp.csr_matrix((np.ones(3 * nc), (topo.triangles.ravel(), np.repeat(np.arange(nc), 3))), shape=(nv, nc))
+    ring2 = (VC[vertices] @ VC.T @ VC).tocsr()   # cells within two rings of each vertex
+    ring2.data[:] = 1.0
+    counts = np.diff(ring2.indptr)
+    k = int(counts.max())
+    rows = np.repeat(np.arange(len(vertices)), counts)
+    slot = np.arange(len(ring2.indices)) - np.repeat(ring2.indptr[:-1], counts)
+    cells = np.zeros((len(vertices), k), np.int64)
+    cells[rows, slot] = ring2.indices
+    live = np.zeros((len(vertices), k), bool)
+    live[rows, slot] = True
+    dx = centres[cells] - points[np.asarray(vertices)][:, None, :]
+    x, y = dx[..., 0], dx[..., 1]
+    w = np.where(live, 1.0 / np.where(live, x * x + y * y, 1.0), 0.0)
+    A = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], -1)      # (nb, k, 6)
+    N = np.einsum("bki,bk,bkj->bij", A, w, A)
+    e0 = np.zeros((len(vertices), 6, 1))
+    e0[:, 0, 0] = 1.0
+    c = np.linalg.solve(N, e0)[..., 0]                                  # N⁻¹ e0 (N symmetric)
+    weights = w * np.einsum("bki,bi->bk", A, c)
+    return sp.csr_matrix((weights[live], (np.asarray(vertices)[rows], cells[live])), shape=(nv, nc))
+
+
+def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
+    """The t = 0 budget at `cells` for `load` (no_ring: δ ≡ 1, the check that the discrete solution
+    is exact when the exact one is linear)."""
+    from fvcell.force_balance import ForceBalance, periphery
+    from fvcell.fvmesh import FVMesh
+    from fvcell.geometry import Topology, stencil_matrix
+    from fvcell.mesh import disk_mesh
+    from fvcell.parameters import Model
+
+    from .analytic import radial_loads, radial_velocity
+
+    d = disk_mesh(cells, l=0.8)
+    topo = Topology.from_triangles(d.triangles)
+    mesh = FVMesh(d.points, d.triangles, topo=topo)
+    g = mesh.geom
+    m = Model(load=load, l=0.8)
+    delta = np.ones(topo.n_cells) if no_ring else periphery(g.centres, m.l)
+    one = np.ones(topo.n_cells)
+    fbal = ForceBalance(mesh, m, delta)
+    v = fbal.solve(one, one)
+    P = stencil_matrix(topo, fbal.stress.weights(g))
+
+    def exact(x):
+        r = np.hypot(x[:, 0], x[:, 1])
+        # no ring: f uniform, no line force; u = F_b r / 2 (F_b = f(1) for total-stress)
+        u = radial_velocity(r, 1.0, 1.0, m) if not no_ring else radial_loads(1.0, 1.0, m)[1] * r / 2
+        return (u / np.where(r > 0, r, 1.0))[:, None] * x
+
+    bc, bv = exact(g.centres), exact(d.points)
+    bf = np.flatnonzero(topo.right < 0)
+    a, b = g.a[bf], g.b[bf]
+
+    def rate(V):
+        return float(np.sum(g.lengths[bf] * np.sum(g.normals[bf] * 0.5 * (V[a] + V[b]), 1)))
+
+    r_exact = rate(bv)
+    u1 = float(exact(np.array([[1.0, 0.0]]))[0, 0])
+    Q = P.tolil(copy=True)
+    q = quadratic_boundary_rows(topo, d.points, g.centres, d.boundary).tolil()
+    for vtx in d.boundary:   # a what-if of the validation package, not fvcell's time loop
+        Q.rows[vtx], Q.data[vtx] = q.rows[vtx], q.data[vtx]
+    Q = Q.tocsr()
+    l2 = float(np.sqrt(np.sum(g.volumes[:, None] * (v.beta - bc) ** 2) / np.sum(g.volumes[:, None] * bc ** 2)))
+    return {"cells": int(topo.n_cells), "load": load, "no_ring": no_ring, "velocity_l2": l2,
+            "area_rate": (rate(v.vertex) - r_exact) / r_exact,
+            "reconstruction": (rate(P @ bc) - r_exact) / r_exact,
+            "solve": rate(P @ (v.beta - bc)) / r_exact,
+            "polygon_vs_circle": (r_exact - 2 * np.pi * u1) / (2 * np.pi * u1),
+            "quadratic_area_rate": (rate(Q @ v.beta) - r_exact) / r_exact,
+            "quadratic_reconstruction": (rate(Q @ bc) - r_exact) / r_exact}
+
+
+def order(rows, key):
+    """Fitted order in h = Nc^(-1/2) of |rows[key]|."""
+    h = np.array([r["cells"] for r in rows], float) ** -0.5
+    return float(np.polyfit(np.log(h), np.log(np.abs([r[key] for r in rows])), 1)[0])
+
+
+def main(args, argv=None) -> int:
+    from .docs import code_version
+
+    t0 = time.perf_counter()
+    rows = [budget(n, load) for load in LOADS for n in args.sizes]
+    checks = [budget(args.sizes[0], "total-stress", no_ring=True)]   # (paper-weak-form without a ring: β = 0)
+    lines = ["# The area rate at t = 0: where the error starts", "",
+             f"`python -m validation {' '.join(argv if argv is not None else sys.argv[1:])}` at {code_version()}, "
+             f"{time.strftime('%Y-%m-%d', time.gmtime())}; {time.perf_counter() - t0:.0f} s. How the split is made: "
+             "the module's docstring (`validation/error_budget.py`).", "",
+             "Uniform ρa = ρm = 1, l = 0.8, the exact radial solution. Relative errors; the area rate's error is the sum "
+             "of the reconstruction's and the solve's shares (exactly).", ""]
+    for load in LOADS:
+        sel = [r for r in rows if r["load"] == load]
+        lines += [f"## {load}", "",
+                  "| cells | velocity L2 | dA/dt(0) | = reconstruction | + solve | polygon vs circle | quadratic boundary rows: dA/dt(0) | (their reconstruction) |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in sel:
+            lines.append(f"| {r['cells']} | {r['velocity_l2']:.2e} | {r['area_rate']:+.2e} | {r['reconstruction']:+.2e} | "
+                         f"{r['solve']:+.2e} | {r['polygon_vs_circle']:+.1e} | {r['quadratic_area_rate']:+.2e} | "
+                         f"{r['quadratic_reconstruction']:+.2e} |")
+        if len(sel) > 1:
+            lines += ["", f"Fitted orders: velocity L2 {order(sel, 'velocity_l2'):.2f}, dA/dt(0) {order(sel, 'area_rate'):.2f}, "
+                          f"reconstruction {order(sel, 'reconstruction'):.2f}, solve {order(sel, 'solve'):.2f}; "
+                          f"with the quadratic rows dA/dt(0) {order(sel, 'quadratic_area_rate'):.2f}.", ""]
+    lines += ["## Check: no ring (δ ≡ 1, the exact β linear)", "",
+              "| load | cells | velocity L2 | dA/dt(0) |", "|---|---|---|---|"]
+    lines += [f"| {c['load']} | {c['cells']} | {c['velocity_l2']:.1e} | {c['area_rate']:+.1e} |" for c in checks]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "error-budget.md").write_text("\n".join(lines) + "\n")
+    (args.out / "error-budget.json").write_text(json.dumps({"rows": rows, "no_ring": checks}, indent=1))
+    print("\n".join(lines))
+    return 0
