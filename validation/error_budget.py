@@ -138,9 +138,8 @@ def main(args, argv=None) -> int:
     rows = [budget(n, load) for load in LOADS for n in args.sizes]
     checks = [budget(args.sizes[0], "total-stress", no_ring=True)]   # (paper-weak-form without a ring: β = 0)
     lines = ["# The area rate at t = 0: where the error starts", "",
-             f"`python -m validation {' '.join(argv if argv is not None else sys.argv[1:])}` at {code_version()}, "
-             f"{time.strftime('%Y-%m-%d', time.gmtime())}; {time.perf_counter() - t0:.0f} s. How the split is made: "
-             "the module's docstring (`validation/error_budget.py`).", "",
+             f"`python -m validation {' '.join(argv if argv is not None else sys.argv[1:])}` ({time.perf_counter() - t0:.0f} s). "
+             f"{code_version()} How the split is made: the module's docstring (`validation/error_budget.py`).", "",
              "Uniform ρa = ρm = 1, l = 0.8, the exact radial solution. Relative errors; the area rate's error is the sum "
              "of the reconstruction's and the solve's shares (exactly).", ""]
     for load in LOADS:
