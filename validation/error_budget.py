@@ -22,11 +22,16 @@ A(t)/A(0)). Also the velocity error at t = 0 (relative, volume-weighted L2 at th
 
 A what-if, not fvcell's method: the boundary vertices' values from a weighted least-squares
 quadratic through the cells within two rings of the vertex (`quadratic_boundary_rows`), exact for
-quadratic fields, in place of P's rows for the vertex motion only. Writes error-budget.md and
-error-budget.json to --out.
+quadratic fields, in place of P's rows for the vertex motion only. With --runs, the same what-if
+through whole runs: the largest difference of A(t)/A(0) over t ≤ 1 between fvcell at the paper's
+fixed step τ = 1e-3 (with P's rows, and with the quadratic rows at the boundary) and the FEM
+reference at its finest level of `validation refine` (16k triangles, τ = 5e-4; taken from
+results/validation/runs when that run is there, else run and kept there), for paper-uniform with
+both loads and paper-polarized. Writes error-budget.md and error-budget.json to --out.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
@@ -42,6 +47,8 @@ LOADS = ("total-stress", "paper-weak-form")
 def add_arguments(p):
     p.add_argument("--sizes", type=int, nargs="+", default=[1000, 2000, 5000, 10000, 20000])
     p.add_argument("--out", type=Path, default=OUT)
+    p.add_argument("--runs", type=int, nargs="*", default=None, metavar="CELLS",
+                   help="also the run-level what-if at these fvcell sizes (no sizes: 5000)")
 
 
 def quadratic_boundary_rows(topo, points, centres, vertices) -> sp.csr_matrix:
@@ -125,6 +132,63 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
             "quadratic_reconstruction": (rate(Q @ bc) - r_exact) / r_exact}
 
 
+@contextlib.contextmanager
+def quadratic_boundary_motion():
+    """Within the block, fvcell's force balance hands the stepper boundary vertex velocities from
+    `quadratic_boundary_rows` (recomputed on each geometry) instead of P's: the what-if of this
+    module, patched in here and undone on exit; fvcell itself is not changed."""
+    from dataclasses import replace
+
+    from fvcell import force_balance
+
+    original = force_balance.ForceBalance.solve
+
+    def solve(self, *args, **kwargs):
+        v = original(self, *args, **kwargs)
+        topo, g = self.mesh.topo, self.mesh.geom
+        bv = np.unique(topo.faces[topo.right < 0].ravel())
+        vertex = v.vertex.copy()
+        vertex[bv] = (quadratic_boundary_rows(topo, self.mesh.points, g.centres, bv) @ v.beta)[bv]
+        return replace(v, vertex=vertex)
+
+    force_balance.ForceBalance.solve = solve
+    try:
+        yield
+    finally:
+        force_balance.ForceBalance.solve = original
+
+
+RUN_CASES = (("paper-uniform", "total-stress", 1.0), ("paper-uniform", "paper-weak-form", 1.0),
+             ("paper-polarized", "total-stress", 2.0))   # the reference's t_end (refine's); compared over t <= 1
+
+
+def run_whatif(sizes, runs_dir=None) -> list:
+    """Area error over t <= 1 against the FEM reference, fvcell with P's and with the quadratic
+    boundary rows, at each size of `sizes`."""
+    from .compare import get_run, scene_params
+
+    runs_dir = Path(runs_dir) if runs_dir else Path(__file__).resolve().parents[1] / "results" / "validation" / "runs"
+    out = []
+    for scene, load, t_ref in RUN_CASES:
+        ref = get_run("fem", scene, scene_params(scene, overrides=dict(load=load, cells=16000, dt=5e-4, t_end=t_ref)),
+                      runs_dir=runs_dir, reuse=True)
+        t_r, a_r = np.asarray(ref.series["t"]), np.asarray(ref.series["area"])
+        for cells in sizes:
+            p = scene_params(scene, overrides=dict(load=load, cells=cells, dt=1e-3, t_end=1.0))
+            row = {"scene": scene, "load": load, "cells_target": cells}
+            for name, ctx in (("P", contextlib.nullcontext()), ("quadratic", quadratic_boundary_motion())):
+                with ctx:
+                    r = get_run("fv", scene, p)   # not cached: the what-if's series is not fvcell's
+                t, a = np.asarray(r.series["t"]), np.asarray(r.series["area"])
+                row["cells"] = r.n_cells
+                row[f"area_error_{name}"] = float(np.max(np.abs(a / a[0] - np.interp(t, t_r, a_r) / a_r[0])))
+                row[f"wall_{name}"] = r.wall_time
+            out.append(row)
+            print(f"{scene} {load} {row['cells']}: area error {row['area_error_P']:.2e} (P) -> "
+                  f"{row['area_error_quadratic']:.2e} (quadratic boundary rows)", flush=True)
+    return out
+
+
 def order(rows, key):
     """Fitted order in h = Nc^(-1/2) of |rows[key]|."""
     h = np.array([r["cells"] for r in rows], float) ** -0.5
@@ -158,8 +222,18 @@ def main(args, argv=None) -> int:
     lines += ["## Check: no ring (δ ≡ 1, the exact β linear)", "",
               "| load | cells | velocity L2 | dA/dt(0) |", "|---|---|---|---|"]
     lines += [f"| {c['load']} | {c['cells']} | {c['velocity_l2']:.1e} | {c['area_rate']:+.1e} |" for c in checks]
+    runs = []
+    if args.runs is not None:
+        runs = run_whatif(args.runs or [5000])
+        lines += ["", "## Through whole runs: the area error over t ≤ 1 (`--runs`)", "",
+                  "fvcell at τ = 1e-3 (2-SBDF), ε = 0.01 as the refinement study; against the FEM reference at "
+                  "16k triangles, τ = 5e-4: the largest |A(t)/A(0) − A_ref(t)/A_ref(0)| over t ≤ 1.", "",
+                  "| scene | load | cells | fvcell (P's rows) | with quadratic boundary rows (what-if) | loop wall (P / quadratic) |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {r['scene']} | {r['load']} | {r['cells']} | {r['area_error_P']:.2e} | {r['area_error_quadratic']:.2e} | "
+                  f"{r['wall_P']:.1f} / {r['wall_quadratic']:.1f} s |" for r in runs]
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "error-budget.md").write_text("\n".join(lines) + "\n")
-    (args.out / "error-budget.json").write_text(json.dumps({"rows": rows, "no_ring": checks}, indent=1))
+    (args.out / "error-budget.json").write_text(json.dumps({"rows": rows, "no_ring": checks, "runs": runs}, indent=1))
     print("\n".join(lines))
     return 0
