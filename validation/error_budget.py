@@ -49,6 +49,7 @@ def add_arguments(p):
     p.add_argument("--out", type=Path, default=OUT)
     p.add_argument("--runs", type=int, nargs="*", default=None, metavar="CELLS",
                    help="also the run-level what-if at these fvcell sizes (no sizes: 5000)")
+    p.add_argument("--workers", type=int, default=2, help="processes for the what-if's runs (default 2)")
 
 
 def quadratic_boundary_rows(topo, points, centres, vertices) -> sp.csr_matrix:
@@ -162,30 +163,62 @@ RUN_CASES = (("paper-uniform", "total-stress", 1.0), ("paper-uniform", "paper-we
              ("paper-polarized", "total-stress", 2.0))   # the reference's t_end (refine's); compared over t <= 1
 
 
-def run_whatif(sizes, runs_dir=None) -> list:
-    """Area error over t <= 1 against the FEM reference, fvcell with P's and with the quadratic
-    boundary rows, at each size of `sizes`."""
+def _whatif_job(scene, load, cells, quadratic):
+    """(t, area, triangles) of one fvcell run at τ = 1e-3, T = 1, with P's or the quadratic boundary rows."""
+    from .compare import run_method, scene_params
+
+    p = scene_params(scene, overrides=dict(load=load, cells=cells, dt=1e-3, t_end=1.0))
+    with quadratic_boundary_motion() if quadratic else contextlib.nullcontext():
+        r = run_method("fv", scene, p)   # not cached: the what-if's series is not fvcell's
+    return np.asarray(r.series["t"]), np.asarray(r.series["area"]), r.n_cells
+
+
+def run_whatif(sizes, runs_dir=None, workers: int = 2) -> list:
+    """Area error over t <= 1, fvcell with P's and with the quadratic boundary rows at each size of
+    `sizes` and the FEM run at 5k, against two references: refine's finest FEM level (16k, τ = 5e-4)
+    and the Richardson extrapolation of its two finest levels (4k at τ = 1e-3 and 16k at τ = 5e-4;
+    h² and τ² both fall 4× a level: A∞ ≈ A16 + (A16 − A4)/3). Their difference is the finest
+    level's own error, below which a comparison says nothing. fvcell's runs go to a local pool of
+    `workers` processes."""
+    from fvcell.pool import SingleThreadPool
+
     from .compare import get_run, scene_params
 
     runs_dir = Path(runs_dir) if runs_dir else Path(__file__).resolve().parents[1] / "results" / "validation" / "runs"
-    out = []
-    for scene, load, t_ref in RUN_CASES:
-        ref = get_run("fem", scene, scene_params(scene, overrides=dict(load=load, cells=16000, dt=5e-4, t_end=t_ref)),
-                      runs_dir=runs_dir, reuse=True)
-        t_r, a_r = np.asarray(ref.series["t"]), np.asarray(ref.series["area"])
-        for cells in sizes:
-            p = scene_params(scene, overrides=dict(load=load, cells=cells, dt=1e-3, t_end=1.0))
-            row = {"scene": scene, "load": load, "cells_target": cells}
-            for name, ctx in (("P", contextlib.nullcontext()), ("quadratic", quadratic_boundary_motion())):
-                with ctx:
-                    r = get_run("fv", scene, p)   # not cached: the what-if's series is not fvcell's
-                t, a = np.asarray(r.series["t"]), np.asarray(r.series["area"])
-                row["cells"] = r.n_cells
-                row[f"area_error_{name}"] = float(np.max(np.abs(a / a[0] - np.interp(t, t_r, a_r) / a_r[0])))
-                row[f"wall_{name}"] = r.wall_time
-            out.append(row)
-            print(f"{scene} {load} {row['cells']}: area error {row['area_error_P']:.2e} (P) -> "
-                  f"{row['area_error_quadratic']:.2e} (quadratic boundary rows)", flush=True)
+
+    def fem(scene, load, cells, dt, t_end):
+        r = get_run("fem", scene, scene_params(scene, overrides=dict(load=load, cells=cells, dt=dt, t_end=t_end)),
+                    runs_dir=runs_dir, reuse=True)
+        return np.asarray(r.series["t"]), np.asarray(r.series["area"])
+
+    pool = SingleThreadPool(workers)
+    try:
+        futures = {(c, n, q): pool.submit(_whatif_job, *c[:2], n, q) for c in RUN_CASES for n in sizes for q in (False, True)}
+        out = []
+        for scene, load, t_ref in RUN_CASES:
+            (t16, a16), (t4, a4) = fem(scene, load, 16000, 5e-4, t_ref), fem(scene, load, 4000, 1e-3, t_ref)
+            t5, a5 = fem(scene, load, 5000, 1e-3, t_ref)
+
+            def errors(t, a):
+                keep = t <= 1.0 + 1e-12
+                t, rel = t[keep], a[keep] / a[0]
+                r16 = np.interp(t, t16, a16) / a16[0]
+                r4 = np.interp(t, t4, a4) / a4[0]
+                rich = r16 + (r16 - r4) / 3.0
+                return float(np.max(np.abs(rel - r16))), float(np.max(np.abs(rel - rich)))
+
+            fem5 = errors(t5, a5)
+            own = errors(t16, a16)[1]
+            for n in sizes:
+                row = {"scene": scene, "load": load, "cells_target": n, "fem_5k": fem5, "reference_own_error": own}
+                for q, name in ((False, "P"), (True, "quadratic")):
+                    t, a, row["cells"] = futures[((scene, load, t_ref), n, q)].result()
+                    row[name] = errors(t, a)
+                out.append(row)
+                print(f"{scene} {load} {row['cells']}: area error against FEM 16k / Richardson: P {row['P'][0]:.2e} / "
+                      f"{row['P'][1]:.2e}, quadratic {row['quadratic'][0]:.2e} / {row['quadratic'][1]:.2e}", flush=True)
+    finally:
+        pool.shutdown()
     return out
 
 
@@ -224,14 +257,18 @@ def main(args, argv=None) -> int:
     lines += [f"| {c['load']} | {c['cells']} | {c['velocity_l2']:.1e} | {c['area_rate']:+.1e} |" for c in checks]
     runs = []
     if args.runs is not None:
-        runs = run_whatif(args.runs or [5000])
+        runs = run_whatif(args.runs or [5000], workers=args.workers)
         lines += ["", "## Through whole runs: the area error over t ≤ 1 (`--runs`)", "",
-                  "fvcell at τ = 1e-3 (2-SBDF), ε = 0.01 as the refinement study; against the FEM reference at "
-                  "16k triangles, τ = 5e-4: the largest |A(t)/A(0) − A_ref(t)/A_ref(0)| over t ≤ 1.", "",
-                  "| scene | load | cells | fvcell (P's rows) | with quadratic boundary rows (what-if) | loop wall (P / quadratic) |",
-                  "|---|---|---|---|---|---|"]
-        lines += [f"| {r['scene']} | {r['load']} | {r['cells']} | {r['area_error_P']:.2e} | {r['area_error_quadratic']:.2e} | "
-                  f"{r['wall_P']:.1f} / {r['wall_quadratic']:.1f} s |" for r in runs]
+                  "fvcell at τ = 1e-3 (2-SBDF), ε = 0.01 as in the refinement study: the largest "
+                  "|A(t)/A(0) − A_ref(t)/A_ref(0)| over t ≤ 1 against the FEM reference's finest level (16k triangles, "
+                  "τ = 5e-4) / against the Richardson extrapolation of its levels 4k (τ = 1e-3) and 16k. "
+                  "The finest level's own error (its distance to the extrapolation) is given per scene: "
+                  "differences below it are not resolved.", "",
+                  "| scene | load | cells | fvcell, P's rows | fvcell, quadratic boundary rows (what-if) | FEM 5k, τ = 1e-3 | the 16k level's own error |",
+                  "|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['scene']} | {r['load']} | {r['cells']} | {r['P'][0]:.2e} / {r['P'][1]:.2e} | "
+                  f"{r['quadratic'][0]:.2e} / {r['quadratic'][1]:.2e} | {r['fem_5k'][0]:.2e} / {r['fem_5k'][1]:.2e} | "
+                  f"{r['reference_own_error']:.1e} |" for r in runs]
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "error-budget.md").write_text("\n".join(lines) + "\n")
     (args.out / "error-budget.json").write_text(json.dumps({"rows": rows, "no_ring": checks, "runs": runs}, indent=1))
