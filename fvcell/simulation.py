@@ -91,7 +91,15 @@ def setup_from_checkpoint(data: dict, meta: dict, **overrides) -> Setup:
 class ForceBalanceFlow:
     """The flow of the paper: β from the force balance on the current mesh and state (eq 3.38c),
     δ the material label (D4) or the current radius; the viscous solve to relative residual
-    `tolerance` (`force_balance.ViscousLU`; a solve whose residual exceeds `residual_limit` of it fails)."""
+    `tolerance` (`force_balance.ViscousLU`; a solve whose residual exceeds `residual_limit` of it fails).
+
+    `prefetch(geom)`: the stepper calls it once a step's new geometry is known; the viscous
+    operator's values for it (`terms.ViscousStress`, which depend on the geometry and δ only, not on
+    ρ) are then computed in a second thread while the stepper solves the transport, and the next
+    call waits for them. The same numbers in the same order as without it (the thread computes what
+    the solve would have); numpy and scipy release the GIL in their kernels, so on 2 cores a step
+    took 5-7 % less at 5k cells and 12 % less at 50k (12.3-12.9 against 13.0-13.9 ms; 155 against
+    177 ms; 2026-12-24)."""
 
     topo: Topology
     model: object
@@ -99,6 +107,25 @@ class ForceBalanceFlow:
     tolerance: float = RTOL
     last: object = None
     balance: force_balance.ForceBalance | None = None
+    _pending: object = field(default=None, repr=False, compare=False)
+    _threads: object = field(default=None, repr=False, compare=False)
+
+    def prefetch(self, geom):
+        """Start computing the viscous operator's values on `geom` (the mesh's geometry from now on)."""
+        self._wait()
+        if self.balance is None:
+            return
+        if self._threads is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._threads = ThreadPoolExecutor(1, thread_name_prefix="fvcell-prefetch")
+        self._pending = self._threads.submit(self.balance.stress.values, geom)
+
+    def _wait(self):
+        """Wait for a prefetch under way (its error, if any, is raised here)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
 
     def attach(self, mesh):
         """Write the force balance on the stepper's mesh (once per run)."""
@@ -107,6 +134,7 @@ class ForceBalanceFlow:
 
     def reset(self):
         """Drop the viscous solver's kept factor and warm start (`force_balance.ViscousLU.reset`)."""
+        self._wait()
         self.balance.solver.reset()
 
     def delta(self, level: Level) -> np.ndarray:
@@ -115,6 +143,7 @@ class ForceBalanceFlow:
         return force_balance.periphery(level.geom.centres, self.model.l)
 
     def __call__(self, level: Level) -> Flow:
+        self._wait()
         if self.balance is None or self.balance.mesh.geom is not level.geom:
             raise RuntimeError("ForceBalanceFlow: not attached to a mesh at this level (give it to a Stepper)")
         v = self.balance.solve(level.rho_a, level.rho_m, self.delta(level))

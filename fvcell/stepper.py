@@ -212,6 +212,8 @@ class Stepper:
             quality = checks.shape(pts, self.topo.triangles, self.min_quality)
             g = geometry(self.topo, pts)
             self.mesh.set_geometry(pts, g)  # FiPy's mesh is at the new level from here on
+            if hasattr(self.flow, "prefetch"):   # the next flow's geometry-only work, beside the transport
+                self.flow.prefetch(g)
             t0 = self._tick("geometry", t0)
             scheme = first_step(self.scheme) if h is None else SCHEMES[self.scheme].at(omega)
             V = lev.geom.volumes
