@@ -190,6 +190,13 @@ MUTATIONS = [
              "lev, err.check, retry=False) from err", "lev, err.check, retry=True) from err",
              "a failure of level n's own flow retried at smaller steps (stepper.flow_now; the run loop computes "
              "that flow for the series first, so the test drives ErrorControl.advance directly)"),
+    Mutation("prefetch-old-geometry", "fvcell/stepper.py",
+             "self.flow.prefetch(g)", "self.flow.prefetch(lev.geom)",
+             "the force balance's prefetch computed for the old level's geometry (stepper.attempt)"),
+    Mutation("prefetch-not-awaited", "fvcell/simulation.py",
+             "        self._wait()\n        if self.balance is None or self.balance.mesh.geom is not level.geom:",
+             "        if self.balance is None or self.balance.mesh.geom is not level.geom:",
+             "the flow does not wait for the prefetch thread (ForceBalanceFlow.__call__): its errors are lost"),
     Mutation("checkpoint-history-step", "fvcell/checkpoint.py",
              'float(state["prev_dt"]))', '2.0 * float(state["prev_dt"]))',
              "the restored history's step τ_{n−1} doubled (checkpoint.restore)"),
@@ -249,6 +256,8 @@ TESTS = [
     "tests/test_compare.py::test_fv_matches_fem_small",
     "tests/test_model.py::test_area_grows_for_10_more_for_16_and_shrinks_for_5",
     "tests/test_model.py::test_polarized_cell_moves_toward_actin_rich_side_while_growing",
+    "tests/test_prefetch.py",
+    "tests/test_error_budget.py",
     "tests/test_claims.py",   # last: its small study takes a minute, and only the claims mutations get here
     "fvcell",   # doctests
 ]

@@ -235,7 +235,7 @@ def main(args, argv=None) -> int:
     rows = [budget(n, load) for load in LOADS for n in args.sizes]
     checks = [budget(args.sizes[0], "total-stress", no_ring=True)]   # (paper-weak-form without a ring: β = 0)
     lines = ["# The area rate at t = 0: where the error starts", "",
-             f"`python -m validation {' '.join(argv if argv is not None else sys.argv[1:])}` ({time.perf_counter() - t0:.0f} s). "
+             f"`python -m validation {' '.join(argv if argv is not None else sys.argv[1:])}` (TOOK). "
              f"{code_version()} How the split is made: the module's docstring (`validation/error_budget.py`).", "",
              "Uniform ρa = ρm = 1, l = 0.8, the exact radial solution. Relative errors; the area rate's error is the sum "
              "of the reconstruction's and the solve's shares (exactly).", ""]
@@ -269,6 +269,7 @@ def main(args, argv=None) -> int:
         lines += [f"| {r['scene']} | {r['load']} | {r['cells']} | {r['P'][0]:.2e} / {r['P'][1]:.2e} | "
                   f"{r['quadratic'][0]:.2e} / {r['quadratic'][1]:.2e} | {r['fem_5k'][0]:.2e} / {r['fem_5k'][1]:.2e} | "
                   f"{r['reference_own_error']:.1e} |" for r in runs]
+    lines[2] = lines[2].replace("TOOK", f"{time.perf_counter() - t0:.0f} s")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "error-budget.md").write_text("\n".join(lines) + "\n")
     (args.out / "error-budget.json").write_text(json.dumps({"rows": rows, "no_ring": checks, "runs": runs}, indent=1))
