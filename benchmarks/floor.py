@@ -71,6 +71,7 @@ def one_size(cells: int, steps: int, repeat: int) -> dict:
     from fvcell.stress import active_stress, loads, rigid_modes, split_weights
     from fvcell.transport import face_average
     from fvcell.kinetics import myosin_diffusivity
+    from step_split import timed_steps   # the same timed loop as benchmarks/step_split.py
 
     rss0 = _rss_mb()
     setup = make_setup("paper-uniform", cells=cells, t_end=1.0, dt=1e-3, rtol=0.0, scheme="sbdf2")
@@ -78,16 +79,7 @@ def one_size(cells: int, steps: int, repeat: int) -> dict:
     for _ in range(10):
         st.flow_now()
         st.step()
-    st.timings.clear()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        f = st.flow_now()
-        t1 = time.perf_counter()
-        row(st.level, f, setup.params.model, setup.topo.triangles)
-        st.timings["output"] = st.timings.get("output", 0.0) + time.perf_counter() - t1
-        st.step()
-    step_ms = 1e3 * (time.perf_counter() - t0) / steps
-    split = {k: 1e3 * v / steps for k, v in sorted(st.timings.items())}
+    step_ms, split = timed_steps(st, setup, steps)
     peak_run = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024   # before the floor's own factors
 
     lev, topo, model = st.level, setup.topo, setup.params.model

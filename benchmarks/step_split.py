@@ -35,13 +35,11 @@ def fipy_share(stats, steps) -> dict:
             "profiled_ms_per_step": 1e3 * total / steps}
 
 
-def step_benchmark(cells: int = 5000, steps: int = 200, out="results/benchmarks/step.json", profile: bool = True) -> str:
-    from fvcell.simulation import initial_stepper, make_setup, row
+def timed_steps(st, setup, steps: int) -> tuple[float, dict]:
+    """(ms a step, {part: ms a step}) of `steps` steps of the stepper `st` as a run takes them: the
+    flow, the series row (timed as "output", no file I/O), the step."""
+    from fvcell.simulation import row
 
-    setup = make_setup("paper-uniform", cells=cells, t_end=steps * 1e-3, dt=1e-3, rtol=0.0, scheme="sbdf2")
-    st = initial_stepper(setup)
-    st.flow_now()
-    st.step()  # warm-up: first factorisation, BE step
     st.timings.clear()
     t0 = time.perf_counter()
     for _ in range(steps):
@@ -51,8 +49,18 @@ def step_benchmark(cells: int = 5000, steps: int = 200, out="results/benchmarks/
         st.timings["output"] = st.timings.get("output", 0.0) + time.perf_counter() - t1
         st.step()
     wall = time.perf_counter() - t0
-    split = {k: 1e3 * v / steps for k, v in sorted(st.timings.items())}
-    result = {"cells": int(setup.topo.n_cells), "steps": steps, "ms_per_step": 1e3 * wall / steps,
+    return 1e3 * wall / steps, {k: 1e3 * v / steps for k, v in sorted(st.timings.items())}
+
+
+def step_benchmark(cells: int = 5000, steps: int = 200, out="results/benchmarks/step.json", profile: bool = True) -> str:
+    from fvcell.simulation import initial_stepper, make_setup
+
+    setup = make_setup("paper-uniform", cells=cells, t_end=steps * 1e-3, dt=1e-3, rtol=0.0, scheme="sbdf2")
+    st = initial_stepper(setup)
+    st.flow_now()
+    st.step()  # warm-up: first factorisation, BE step
+    ms, split = timed_steps(st, setup, steps)
+    result = {"cells": int(setup.topo.n_cells), "steps": steps, "ms_per_step": ms,
               "split_ms_per_step": split, "machine": platform.machine(), "python": platform.python_version(),
               "blas_threads": {k: os.environ.get(k, "") for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
               "note": "output = the diagnostics row (no file I/O); force_balance includes assembly and solve"}
