@@ -28,3 +28,15 @@ def test_without_the_ring_the_force_balance_is_exact_and_the_budget_adds_up():
     r = budget(1000, "total-stress")
     assert abs(r["reconstruction"] + r["solve"] - r["area_rate"]) < 1e-12
     assert 1e-3 < r["area_rate"] < 5e-2   # the ring and the boundary planes: measured 2.05e-2 at 1020 cells
+
+
+def test_the_limited_rows_keep_the_plane_where_the_active_stress_has_a_front():
+    d = disk_mesh(600)
+    topo = Topology.from_triangles(d.triangles)
+    g = geometry(topo, d.points)
+    f = np.where(g.centres[:, 0] > 0, 1.0, 0.2)             # a front at x = 0 meeting the boundary at y = ±1
+    Q = quadratic_boundary_rows(topo, d.points, g.centres, d.boundary, smooth=f, theta=0.05)
+    kept = np.diff(Q.indptr)[d.boundary] > 0
+    x = d.points[d.boundary, 0]
+    assert not kept[np.abs(x) < 0.05].any()                 # at the front: no quadratic row
+    assert kept[np.abs(x) > 0.4].all()                      # away from it: all of them

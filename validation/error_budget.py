@@ -52,11 +52,14 @@ def add_arguments(p):
     p.add_argument("--workers", type=int, default=2, help="processes for the what-if's runs (default 2)")
 
 
-def quadratic_boundary_rows(topo, points, centres, vertices) -> sp.csr_matrix:
+def quadratic_boundary_rows(topo, points, centres, vertices, smooth=None, theta=0.05) -> sp.csr_matrix:
     """(Nv × Nc) rows for `vertices` (the other rows empty): the value at the vertex of the weighted
     least-squares quadratic c0 + c·dx + dxᵀ H dx through the values at the centres of the cells within
     two cell rings of the vertex (cells sharing a vertex with a cell at the vertex), weights 1/|dx|².
-    Exact for quadratic fields. Batched over the vertices (the stencils padded with zero weights)."""
+    Exact for quadratic fields. Batched over the vertices (the stencils padded with zero weights).
+    `smooth`: a value per cell (the active stress f); a vertex whose stencil sees it vary by more
+    than `theta` of its largest magnitude there (a front: β has a kink) gets an empty row, for the
+    caller to keep its plane."""
     nc, nv = topo.n_cells, len(points)
     VC = sp.csr_matrix((np.ones(3 * nc), (topo.triangles.ravel(), np.repeat(np.arange(nc), 3))), shape=(nv, nc))
     ring2 = (VC[vertices] @ VC.T @ VC).tocsr()   # cells within two rings of each vertex
@@ -78,7 +81,11 @@ def quadratic_boundary_rows(topo, points, centres, vertices) -> sp.csr_matrix:
     e0[:, 0, 0] = 1.0
     c = np.linalg.solve(N, e0)[..., 0]                                  # N⁻¹ e0 (N symmetric)
     weights = w * np.einsum("bki,bi->bk", A, c)
-    return sp.csr_matrix((weights[live], (np.asarray(vertices)[rows], cells[live])), shape=(nv, nc))
+    if smooth is not None:
+        f = np.where(live, np.asarray(smooth, float)[cells], np.nan)
+        spread = np.nanmax(f, 1) - np.nanmin(f, 1)
+        live &= (spread <= theta * np.nanmax(np.abs(f), 1))[:, None]
+    return sp.csr_matrix((weights[live], (np.asarray(vertices)[rows][live[rows, slot]], cells[live])), shape=(nv, nc))
 
 
 def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
@@ -134,10 +141,11 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
 
 
 @contextlib.contextmanager
-def quadratic_boundary_motion():
+def quadratic_boundary_motion(theta=None):
     """Within the block, fvcell's force balance hands the stepper boundary vertex velocities from
     `quadratic_boundary_rows` (recomputed on each geometry) instead of P's: the what-if of this
-    module, patched in here and undone on exit; fvcell itself is not changed."""
+    module, patched in here and undone on exit; fvcell itself is not changed. theta: keep P's plane
+    where the active stress f varies by more than theta within the vertex's stencil (a front)."""
     from dataclasses import replace
 
     from fvcell import force_balance
@@ -148,8 +156,15 @@ def quadratic_boundary_motion():
         v = original(self, *args, **kwargs)
         topo, g = self.mesh.topo, self.mesh.geom
         bv = np.unique(topo.faces[topo.right < 0].ravel())
+        smooth = None
+        if theta is not None:
+            from fvcell.stress import active_stress
+
+            smooth = active_stress(*self.force._state, self.model)
+        Q = quadratic_boundary_rows(topo, self.mesh.points, g.centres, bv, smooth, theta if theta is not None else 0.0)
         vertex = v.vertex.copy()
-        vertex[bv] = (quadratic_boundary_rows(topo, self.mesh.points, g.centres, bv) @ v.beta)[bv]
+        use = bv[np.diff(Q.indptr)[bv] > 0]   # vertices with a quadratic row
+        vertex[use] = (Q @ v.beta)[use]
         return replace(v, vertex=vertex)
 
     force_balance.ForceBalance.solve = solve
@@ -163,12 +178,17 @@ RUN_CASES = (("paper-uniform", "total-stress", 1.0), ("paper-uniform", "paper-we
              ("paper-polarized", "total-stress", 2.0))   # the reference's t_end (refine's); compared over t <= 1
 
 
-def _whatif_job(scene, load, cells, quadratic):
-    """(t, area, triangles) of one fvcell run at τ = 1e-3, T = 1, with P's or the quadratic boundary rows."""
+VARIANTS = {"P": None, "quadratic": 0.0, "limited": 0.05}   # name -> theta (None: P's planes)
+LIMIT = VARIANTS["limited"]
+
+
+def _whatif_job(scene, load, cells, theta):
+    """(t, area, triangles) of one fvcell run at τ = 1e-3, T = 1, with P's rows (theta None) or the
+    quadratic boundary rows (theta 0: everywhere; > 0: not where f varies by more, a front)."""
     from .compare import run_method, scene_params
 
     p = scene_params(scene, overrides=dict(load=load, cells=cells, dt=1e-3, t_end=1.0))
-    with quadratic_boundary_motion() if quadratic else contextlib.nullcontext():
+    with quadratic_boundary_motion(theta if theta else None) if theta is not None else contextlib.nullcontext():
         r = run_method("fv", scene, p)   # not cached: the what-if's series is not fvcell's
     return np.asarray(r.series["t"]), np.asarray(r.series["area"]), r.n_cells
 
@@ -193,7 +213,8 @@ def run_whatif(sizes, runs_dir=None, workers: int = 2) -> list:
 
     pool = SingleThreadPool(workers)
     try:
-        futures = {(c, n, q): pool.submit(_whatif_job, *c[:2], n, q) for c in RUN_CASES for n in sizes for q in (False, True)}
+        futures = {(c, n, v): pool.submit(_whatif_job, *c[:2], n, th) for c in RUN_CASES for n in sizes
+                   for v, th in VARIANTS.items()}
         out = []
         for scene, load, t_ref in RUN_CASES:
             (t16, a16), (t4, a4) = fem(scene, load, 16000, 5e-4, t_ref), fem(scene, load, 4000, 1e-3, t_ref)
@@ -211,12 +232,12 @@ def run_whatif(sizes, runs_dir=None, workers: int = 2) -> list:
             own = errors(t16, a16)[1]
             for n in sizes:
                 row = {"scene": scene, "load": load, "cells_target": n, "fem_5k": fem5, "reference_own_error": own}
-                for q, name in ((False, "P"), (True, "quadratic")):
-                    t, a, row["cells"] = futures[((scene, load, t_ref), n, q)].result()
+                for name in VARIANTS:
+                    t, a, row["cells"] = futures[((scene, load, t_ref), n, name)].result()
                     row[name] = errors(t, a)
                 out.append(row)
-                print(f"{scene} {load} {row['cells']}: area error against FEM 16k / Richardson: P {row['P'][0]:.2e} / "
-                      f"{row['P'][1]:.2e}, quadratic {row['quadratic'][0]:.2e} / {row['quadratic'][1]:.2e}", flush=True)
+                print(f"{scene} {load} {row['cells']}: area error against FEM 16k / Richardson: " +
+                      ", ".join(f"{v} {row[v][0]:.2e} / {row[v][1]:.2e}" for v in VARIANTS), flush=True)
     finally:
         pool.shutdown()
     return out
@@ -264,11 +285,13 @@ def main(args, argv=None) -> int:
                   "τ = 5e-4) / against the Richardson extrapolation of its levels 4k (τ = 1e-3) and 16k. "
                   "The finest level's own error (its distance to the extrapolation) is given per scene: "
                   "differences below it are not resolved.", "",
-                  "| scene | load | cells | fvcell, P's rows | fvcell, quadratic boundary rows (what-if) | FEM 5k, τ = 1e-3 | the 16k level's own error |",
-                  "|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['scene']} | {r['load']} | {r['cells']} | {r['P'][0]:.2e} / {r['P'][1]:.2e} | "
-                  f"{r['quadratic'][0]:.2e} / {r['quadratic'][1]:.2e} | {r['fem_5k'][0]:.2e} / {r['fem_5k'][1]:.2e} | "
-                  f"{r['reference_own_error']:.1e} |" for r in runs]
+                  f"The limited what-if keeps P's plane at a boundary vertex whose stencil sees the active stress f "
+                  f"vary by more than {LIMIT:g} of its largest magnitude there (the polarized front).", "",
+                  "| scene | load | cells | fvcell, P's rows | quadratic boundary rows (what-if) | quadratic, limited at fronts (what-if) | FEM 5k, τ = 1e-3 | the 16k level's own error |",
+                  "|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['scene']} | {r['load']} | {r['cells']} | " +
+                  " | ".join(f"{r[v][0]:.2e} / {r[v][1]:.2e}" for v in VARIANTS) +
+                  f" | {r['fem_5k'][0]:.2e} / {r['fem_5k'][1]:.2e} | {r['reference_own_error']:.1e} |" for r in runs]
     lines[2] = lines[2].replace("TOOK", f"{time.perf_counter() - t0:.0f} s")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "error-budget.md").write_text("\n".join(lines) + "\n")
