@@ -88,6 +88,12 @@ def quadratic_boundary_rows(topo, points, centres, vertices, smooth=None, theta=
     return sp.csr_matrix((weights[live], (np.asarray(vertices)[rows][live[rows, slot]], cells[live])), shape=(nv, nc))
 
 
+def with_rows(P, q) -> sp.csr_matrix:
+    """P with each row that q holds replaced by q's (both Nv × Nc)."""
+    has = (np.diff(q.tocsr().indptr) > 0).astype(float)
+    return (sp.diags(1.0 - has) @ P + q).tocsr()
+
+
 def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
     """The t = 0 budget at `cells` for `load` (no_ring: δ ≡ 1, the check that the discrete solution
     is exact when the exact one is linear)."""
@@ -125,11 +131,7 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
 
     r_exact = rate(bv)
     u1 = float(exact(np.array([[1.0, 0.0]]))[0, 0])
-    Q = P.tolil(copy=True)
-    q = quadratic_boundary_rows(topo, d.points, g.centres, d.boundary).tolil()
-    for vtx in d.boundary:   # a what-if of the validation package, not fvcell's time loop
-        Q.rows[vtx], Q.data[vtx] = q.rows[vtx], q.data[vtx]
-    Q = Q.tocsr()
+    Q = with_rows(P, quadratic_boundary_rows(topo, d.points, g.centres, d.boundary))
     l2 = float(np.sqrt(np.sum(g.volumes[:, None] * (v.beta - bc) ** 2) / np.sum(g.volumes[:, None] * bc ** 2)))
     return {"cells": int(topo.n_cells), "load": load, "no_ring": no_ring, "velocity_l2": l2,
             "area_rate": (rate(v.vertex) - r_exact) / r_exact,
@@ -141,11 +143,11 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
 
 
 @contextlib.contextmanager
-def quadratic_boundary_motion(theta=None):
+def quadratic_boundary_motion(theta: float = 0.0):
     """Within the block, fvcell's force balance hands the stepper boundary vertex velocities from
     `quadratic_boundary_rows` (recomputed on each geometry) instead of P's: the what-if of this
-    module, patched in here and undone on exit; fvcell itself is not changed. theta: keep P's plane
-    where the active stress f varies by more than theta within the vertex's stencil (a front)."""
+    module, patched in here and undone on exit; fvcell itself is not changed. theta > 0: keep P's
+    plane where the active stress f varies by more than theta within the vertex's stencil (a front)."""
     from dataclasses import replace
 
     from fvcell import force_balance
@@ -157,11 +159,11 @@ def quadratic_boundary_motion(theta=None):
         topo, g = self.mesh.topo, self.mesh.geom
         bv = np.unique(topo.faces[topo.right < 0].ravel())
         smooth = None
-        if theta is not None:
+        if theta > 0:
             from fvcell.stress import active_stress
 
             smooth = active_stress(*self.force._state, self.model)
-        Q = quadratic_boundary_rows(topo, self.mesh.points, g.centres, bv, smooth, theta if theta is not None else 0.0)
+        Q = quadratic_boundary_rows(topo, self.mesh.points, g.centres, bv, smooth, theta)
         vertex = v.vertex.copy()
         use = bv[np.diff(Q.indptr)[bv] > 0]   # vertices with a quadratic row
         vertex[use] = (Q @ v.beta)[use]
@@ -188,7 +190,7 @@ def _whatif_job(scene, load, cells, theta):
     from .compare import run_method, scene_params
 
     p = scene_params(scene, overrides=dict(load=load, cells=cells, dt=1e-3, t_end=1.0))
-    with quadratic_boundary_motion(theta if theta else None) if theta is not None else contextlib.nullcontext():
+    with quadratic_boundary_motion(theta) if theta is not None else contextlib.nullcontext():
         r = run_method("fv", scene, p)   # not cached: the what-if's series is not fvcell's
     return np.asarray(r.series["t"]), np.asarray(r.series["area"]), r.n_cells
 
