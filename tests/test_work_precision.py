@@ -68,6 +68,24 @@ def test_pareto_and_cheapest():
     assert wp.cheapest(rows, "area", 1e-5) is None
 
 
+def test_same_step_ratios_recover_known_accuracy_and_cost():
+    # error = C N^-1 with C_fv = 2, C_fem = 1 (FEM twice as accurate per cell), cost = k N with k_fv = 0.25,
+    # k_fem = 1: at equal error fvcell needs 2x the cells, so its cost is 2 * 0.25 = 0.5 of FEM's
+    def row(method, n, c, k, dt=wp.REF_DT):
+        return dict(scene="s", method=method, status="ok", dt=dt, cells=n, target_cells=n, wall_time=k * n,
+                    area_error=c / n)
+    rows = [row("fvcell", n, 2.0, 0.25) for n in (500, 1000, 2000, 5000)] + [row("fem", n, 1.0, 1.0)
+                                                                              for n in (500, 1000, 2000, 5000)]
+    rows += [row("fvcell", 500, 50.0, 0.01, dt=1e-3), dict(row("fem", 1000, 1e-9, 1e-3), status="failed")]
+    out = wp.same_step_ratios(rows, "area", levels=(1e-3, 1e-4))
+    v = out[("s", 1e-3)]
+    assert abs(v["cells"] - 2.0) < 1e-12 and abs(v["cost"] - 0.5) < 1e-12
+    assert abs(v["fv"][0] - 2000) < 1e-9 and abs(v["fem"][0] - 1000) < 1e-9
+    assert ("s", 1e-4) not in out          # FEM's ladder reaches 2e-4 at most: not bracketed, no ratio
+    assert out[("s", "step", 1000)] == 0.25  # the same mesh size, the cost of a step alone
+    assert wp._at_error(wp._ladder(rows, "s", "fem", wp.REF_DT), "area", 3e-4)[0] == pytest.approx(1e3 / 0.3)
+
+
 def test_tiny_study_on_local_single_thread_pool(tmp_path):
     with wp.default_executor(2) as ex:
         rows, refs = wp.study(["paper-uniform"], executor=ex, **TINY)

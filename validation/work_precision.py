@@ -23,8 +23,9 @@ parent for the executor's lifetime and again by the worker initializer); each ro
 setting it saw. This matters: multithreaded OpenBLAS level-1 calls on a busy 2-core machine made
 fvcell's BiCGSTAB transport solve 40× slower at 20 000 cells (3 s a step instead of 0.09 s).
 
-Error: on the times t = 0.02 k of the window (steps of every run), max_t |q(t) − q_ref(t)| / |q_ref(t)|
-for q = area and actin mass. Reference: Richardson extrapolation in the mesh size of each method
+Error: on the times t = 0.02 k of the window (steps of every run), max_t |q̂(t) − q̂_ref(t)| / |q̂_ref(t)|
+for q = area and actin mass, q̂ = q(t)/q(0) (`_normalised`: the initial polygon's area deficit, common to
+both methods, would otherwise be the whole area error; the raw errors are in the CSV). Reference: Richardson extrapolation in the mesh size of each method
 separately, from its three finest meshes at dt = 2e-3 (model q_N = q_∞ + C N^(−s), one s per
 quantity fitted to the max-norm differences), then the mean of the two extrapolations. The FV and FEM
 extrapolations are independent (no shared numerical code), so their gap δ (reported) bounds the
@@ -85,11 +86,19 @@ REF_DT = 2e-3
 GRID = 0.02               # error-evaluation times t = GRID k
 LATE = 0.1                # the "late" errors leave out the initial actin transient (t < LATE)
 LEVELS = (1e-2, 1e-3, 1e-4)
+# the error levels the fronts are compared at, per quantity: the area relative to its start moves by
+# ~1e-3 over the window, so its levels sit a decade lower than the actin mass's
+AREA_LEVELS = (1e-3, 1e-4, 1e-5)
+
+
+def levels_of(q) -> tuple:
+    """The error levels at which the report compares the methods on quantity q."""
+    return AREA_LEVELS if q.startswith("area") else LEVELS
 QUANTITIES = ("area", "actin_mass")
 CSV_COLUMNS = ("scene", "method", "scheme", "target_cells", "cells", "dt", "rtol", "steps", "rejected", "t_end",
                "status", "osc", "repeats",
                "wall_time", "wall_times", "area_error", "actin_mass_error", "area_error_late",
-               "actin_mass_error_late", "area_T", "actin_mass_T",
+               "actin_mass_error_late", "area_error_raw", "actin_mass_error_raw", "area_T", "actin_mass_T",
                "myosin_drift", "min_quality", "threads", "numpy_preloaded", "message")
 
 
@@ -258,12 +267,25 @@ def _richardson(ns, curves):
     return q_inf, s
 
 
+def _normalised(curve):
+    """q(t)/q(0): the curve relative to its initial value. Why the errors are measured on these: the
+    initial mesh's polygon is short of the unit disk's area by ~(2π/n_b)²/6 (2.4e-3 at 500 cells,
+    7e-5 at 20k), the same for both methods on the same mesh generator, and that offset, carried
+    unchanged through the run, was the whole of the raw area error at every size (measured on the
+    study of fabf75a: max over t at t = 0 for every fixed-step run), so it hid the solvers' errors.
+    It also enters the actin mass (ρa⁰ times the polygon's area). The raw errors stay in the CSV."""
+    import numpy as np
+
+    c = np.asarray(curve, float)
+    return c / c[0]
+
+
 def reference(rows, scene):
-    """The reference curves of `scene` and how they were made (dict)."""
+    """The reference curves of `scene`, q(t)/q(0) (`_normalised`), and how they were made (dict)."""
     import numpy as np
 
     out = {"scene": scene, "per_method": {}}
-    ext = {}
+    ext, raw0 = {}, {}
     for m in ("fvcell", "fem"):
         cand = sorted([r for r in rows if r["scene"] == scene and r["method"] == m and r["status"] == "ok"
                        and abs(r["dt"] - REF_DT) < 1e-15], key=lambda r: r["cells"])
@@ -272,9 +294,11 @@ def reference(rows, scene):
         c3 = cand[-3:]
         info = {}
         for q in QUANTITIES:
-            q_inf, s = _richardson([r["cells"] for r in c3], [r["curves"][q] for r in c3])
+            q_inf, s = _richardson([r["cells"] for r in c3], [_normalised(r["curves"][q]) for r in c3])
             ext.setdefault(m, {})[q] = q_inf
-            finest = np.asarray(c3[-1]["curves"][q])
+            raw0.setdefault(q, []).append(float(_richardson([r["cells"] for r in c3],
+                                                            [r["curves"][q][:1] for r in c3])[0][0]))
+            finest = _normalised(c3[-1]["curves"][q])
             info[q] = dict(s=s, cells=[r["cells"] for r in c3],
                            finest_vs_extrapolated=float(np.max(np.abs(finest / q_inf - 1))))
         out["per_method"][m] = info
@@ -282,6 +306,7 @@ def reference(rows, scene):
         raise ValueError(f"{scene}: no method has three meshes at dt = {REF_DT:g}; cannot build the reference")
     out["curves"] = {q: np.mean([ext[m][q] for m in ext], axis=0) for q in QUANTITIES}
     out["methods"] = sorted(ext)
+    out["raw0"] = {q: float(np.mean(v)) for q, v in raw0.items()}   # q(0) extrapolated: the raw errors' scale
     if len(ext) == 2:
         out["delta"] = {q: float(np.max(np.abs(ext["fvcell"][q] / ext["fem"][q] - 1))) for q in QUANTITIES}
     else:
@@ -328,11 +353,13 @@ def add_errors(rows):
         for q in QUANTITIES:
             key = f"{q}_error"
             if r["status"] not in ("ok", "unstable") or ref is None or not r.get("curves"):
-                r[key] = r[f"{q}_error_late"] = math.nan
+                r[key] = r[f"{q}_error_late"] = r[f"{q}_error_raw"] = math.nan
                 continue
-            y, yr = np.asarray(r["curves"][q])[1:], np.asarray(ref["curves"][q])[1:]
+            y, yr = _normalised(r["curves"][q])[1:], np.asarray(ref["curves"][q])[1:]
             e = np.abs(y / yr - 1)
             r[key] = float(np.max(e))
+            r[f"{q}_error_raw"] = float(np.max(np.abs(np.asarray(r["curves"][q]) / (ref["raw0"][q] * ref["curves"][q])
+                                                      - 1)))
             late = e[np.asarray(_grid(r["t_end"]))[1:] >= LATE - 1e-12]
             r[f"{q}_error_late"] = float(np.max(late)) if late.size else math.nan  # window shorter than LATE
         r["actin_mass_late_error"] = r["actin_mass_error_late"]  # the name `findings`/`cheapest` use
@@ -397,7 +424,7 @@ def figure(rows, refs, path):
             d = (refs.get(sc) or {}).get("delta", {}).get(q, math.nan)
             if math.isfinite(d) and d > 0:
                 ax.axhline(d, color="grey", ls=":", lw=1, label="FV-FEM extrapolation gap")
-            for lev in LEVELS:
+            for lev in levels_of(q):
                 ax.axhline(lev, color="k", lw=0.4, alpha=0.4)
             ax.set_xscale("log")
             ax.set_yscale("log")
@@ -429,7 +456,7 @@ def findings(rows, refs) -> list:
             rr = [r for r in rows if r["scene"] == sc]
             d = (refs.get(sc) or {}).get("delta", {}).get(q.replace("_late", ""), math.nan)
             parts = []
-            for lev in LEVELS:
+            for lev in levels_of(q):
                 best = {m: cheapest([r for r in rr if r["method"] == m], q, lev) for m in METHODS}
                 have = {m: b for m, b in best.items() if b is not None}
                 if not have:
@@ -453,17 +480,56 @@ def _step(r) -> str:
     return f"dt {r['dt']:g}"
 
 
-def front_ratios(rows, q, levels=LEVELS) -> dict:
+def front_ratios(rows, q, levels=None) -> dict:
     """{level: cheapest fvcell (any method) wall time / cheapest FEM wall time} per scene, at the
     error levels both reach (< 1: fvcell's front lies left of FEM's there)."""
     out = {}
     for sc in sorted({r["scene"] for r in rows}):
         rr = [r for r in rows if r["scene"] == sc]
-        for lev in levels:
+        for lev in levels or levels_of(q):
             fv = cheapest([r for r in rr if r["method"] != "fem"], q, lev)
             fe = cheapest([r for r in rr if r["method"] == "fem"], q, lev)
             if fv and fe:
                 out[(sc, lev)] = (fv["wall_time"] / fe["wall_time"], fv, fe)
+    return out
+
+
+def _ladder(rows, scene, method, dt):
+    """(cells, wall time, error row) of `method`'s ok runs at the fixed step dt, coarsest mesh first."""
+    return sorted([r for r in rows if r["scene"] == scene and r["method"] == method and r["status"] == "ok"
+                   and abs(r["dt"] - dt) < 1e-15], key=lambda r: r["cells"])
+
+
+def _at_error(ladder, q, level):
+    """(cells, wall time) where the mesh ladder's error of q first falls to `level`: log-log
+    interpolation between the two meshes that bracket it (None if none do)."""
+    for a, b in zip(ladder, ladder[1:]):
+        ea, eb = a[f"{q}_error"], b[f"{q}_error"]
+        if ea >= level >= eb > 0 and ea > eb:
+            f = math.log(ea / level) / math.log(ea / eb)
+            return tuple(math.exp((1 - f) * math.log(a[k]) + f * math.log(b[k])) for k in ("cells", "wall_time"))
+    return None
+
+
+def same_step_ratios(rows, q, dt=REF_DT, levels=None) -> dict:
+    """fvcell against FEM at the same time stepping (both the paper's 2-SBDF at the fixed step dt),
+    per scene and error level that both mesh ladders bracket: {(scene, level): dict(cells=N_fv/N_fem,
+    cost=cost_fv/cost_fem, fv=(N, s), fem=(N, s))} at equal error of q (`_at_error`), so `cells`
+    is the spatial accuracy per cell and `cost` adds the cost of a step on those meshes; and
+    {(scene, "step", target): cost_fv/cost_fem} at the same target mesh size (the cost of a step
+    alone). Against `front_ratios` (each method's cheapest run at any stepping) this separates the
+    spatial lead from what fvcell's stepping (error control, the stiff schemes) buys."""
+    out = {}
+    for sc in sorted({r["scene"] for r in rows}):
+        fv, fe = _ladder(rows, sc, "fvcell", dt), _ladder(rows, sc, "fem", dt)
+        for lev in levels or levels_of(q):
+            a, b = _at_error(fv, q, lev), _at_error(fe, q, lev)
+            if a and b:
+                out[(sc, lev)] = dict(cells=a[0] / b[0], cost=a[1] / b[1], fv=a, fem=b)
+        by = {r["target_cells"]: r for r in fe}
+        for r in fv:
+            if r["target_cells"] in by:
+                out[(sc, "step", r["target_cells"])] = r["wall_time"] / by[r["target_cells"]]["wall_time"]
     return out
 
 
@@ -565,7 +631,11 @@ def report(rows, out, command, refs=None, load="") -> Path:
     L += [f"Runs: {len(rows)}; {nfail} stopped with an error (status failed), {nbad} completed with a period-2 "
           "oscillation of the actin mass (status unstable: 2-SBDF beyond its stability limit; the FEM reference has "
           "no check for it, fvcell's stepper stops a sustained one, listed as failed). Both kinds are listed below and left out of the fronts and of the finding.", ""]
-    L += ["Error: max over t = 0.02 k in the window of |q − q_ref|/|q_ref|. Cost: wall time of the time loop, "
+    L += ["Error: max over t = 0.02 k in the window of |q̂ − q̂_ref|/|q̂_ref|, q̂ = q(t)/q(0): the curves "
+          "relative to their initial values, so that the initial polygon's area deficit (the same for both "
+          "methods on the same mesh generator, 2.4e-3 at 500 cells, and until fabf75a's study the whole of the "
+          "area error) does not hide the solvers' errors; the raw errors, q against the extrapolated q_ref, are "
+          "the CSV's *_error_raw columns. Cost: wall time of the time loop, "
           "fastest of the repeats, one BLAS thread per worker process. Files: `work-precision.csv` (every run), "
           "`work-precision.png` (error against cost, lines = each method's Pareto front).", "",
           "## Finding", ""]
@@ -579,6 +649,30 @@ def report(rows, out, command, refs=None, load="") -> Path:
             L.append(f"| {sc} | {q} | {lev:g} | {ratio:.2f} | {fv['method']} {_f(fv['wall_time'], '.3g')} s, "
                      f"{fv['cells']} cells, {_step(fv)} | {_f(fe['wall_time'], '.3g')} s, {fe['cells']} cells, "
                      f"dt {fe['dt']:g} |")
+    L += ["", f"## At the same time stepping (both 2-SBDF, fixed dt = {REF_DT:g})", "",
+          "Where each method's lead comes from. Both methods on their mesh ladders at the same fixed step, the "
+          "paper's 2-SBDF (the time-step error at this dt is printed under Reference). At equal error (log-log "
+          "interpolation between the two meshes that bracket the level): cells = fvcell's cells ÷ FEM's "
+          "(accuracy per cell; below 1 fvcell needs fewer), cost = fvcell's wall time ÷ FEM's (accuracy per "
+          "cell and the cost of a step together). The last column is the front ratio above (each method's "
+          "cheapest at any stepping): what it adds to the cost column is fvcell's stepping (error control, "
+          "the stiff schemes).", "",
+          "| scene | quantity | level | cells fvcell ÷ FEM | cost fvcell ÷ FEM | fvcell (cells, s) | FEM (cells, s) | "
+          "front ratio |", "|---|---|---|---|---|---|---|---|"]
+    for q in QUANTITIES:
+        fr = front_ratios(rows, q)
+        for key, v in same_step_ratios(rows, q).items():
+            if key[1] == "step":
+                continue
+            sc, lev = key
+            front = fr.get((sc, lev))
+            L.append(f"| {sc} | {q} | {lev:g} | {v['cells']:.2f} | {v['cost']:.2f} | {v['fv'][0]:.0f}, "
+                     f"{_f(v['fv'][1], '.3g')} | {v['fem'][0]:.0f}, {_f(v['fem'][1], '.3g')} | "
+                     f"{_f(front[0] if front else None, '.2f')} |")
+    steps = {k: v for k, v in same_step_ratios(rows, QUANTITIES[0]).items() if k[1] == "step"}
+    L += ["", f"The cost of a step alone: fvcell's wall time ÷ FEM's on the same target mesh at dt = {REF_DT:g}: "
+          + "; ".join(f"{sc} " + ", ".join(f"{c}: {v:.2f}" for (s2, _, c), v in steps.items() if s2 == sc)
+                      for sc in sorted({k[0] for k in steps})) + "."]
     L += ["", "## Tolerance proportionality (fvcell-adaptive)", "",
           "Time error of the adaptive runs against the zero-step limit on the same mesh (Richardson from the two "
           "smallest fixed sbdf2 steps), and the fitted slope of log error against log rtol over rtol 1e-3 … 1e-6 "
