@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .parameters import LOADS  # noqa: F401
+from .boundary_rows import BOUNDARY_VELOCITIES, BoundaryQuadratic
 from .geometry import stencil_matrix
 from .solvers import RTOL, KeptFactorKrylov
 from .stress import (Operator, active_stress, consistent_geometry, loads, periphery,  # noqa: F401
@@ -64,9 +65,11 @@ class ForceBalance:
     ViscousLU: kept factor, rigid modes removed when ξ = 0). Write it once; `solve(ρa, ρm)` each step
     on the mesh as it is then. `delta`: the periphery δ per cell (D4); `split`: interface vertices of δ
     interpolate side by side (`stress.split_weights`); `load`: another force object instead of the
-    active stress (its `compute(geom)` as `terms.ActiveStress`'s)."""
+    active stress (its `compute(geom)` as `terms.ActiveStress`'s); `boundary`: the boundary
+    vertices' velocities from P's planes ("plane") or from the two-ring quadratic ("quadratic",
+    `boundary_rows.BoundaryQuadratic`)."""
 
-    def __init__(self, mesh, model, delta, *, split: bool = True, load=None, solver=None):
+    def __init__(self, mesh, model, delta, *, split: bool = True, load=None, solver=None, boundary: str = "plane"):
         from fipy import ImplicitSourceTerm
 
         from .fvmesh import FVCellVariable
@@ -87,6 +90,9 @@ class ForceBalance:
         if [id(v) for v in self.equation._vars] != [id(b) for b in self.beta]:
             raise RuntimeError("ForceBalance: FiPy ordered the coupled variables other than (beta1, beta2)")
         self.solver = solver if solver is not None else ViscousLU(rigid=model.xi == 0)
+        if boundary not in BOUNDARY_VELOCITIES:
+            raise ValueError(f"boundary = {boundary!r}: choose one of {', '.join(BOUNDARY_VELOCITIES)}")
+        self.boundary = BoundaryQuadratic.of(mesh.topo) if boundary == "quadratic" else None
 
     def solve(self, rho_a=None, rho_m=None, delta=None) -> Velocity:
         """β on the mesh as it is now, for cell states ρa, ρm (ignored with a prescribed load) and,
@@ -106,9 +112,13 @@ class ForceBalance:
         beta = np.column_stack([np.asarray(b.value) for b in self.beta])
         load, force, torque = self.force.compute(geom)
         P = stencil_matrix(self.mesh.topo, self.stress.weights(geom))
+        vertex = P @ beta
+        if self.boundary is not None:
+            q = self.boundary
+            vertex[q.vertices] = q.apply(q.weights(self.mesh.points, geom.centres), beta)
         s = self.solver
         return Velocity(beta, np.asarray(force, float), float(torque), np.asarray(s.multiplier, float), load,
-                        float(s.residual), int(s.refinements), time.perf_counter() - t0, P @ beta)
+                        float(s.residual), int(s.refinements), time.perf_counter() - t0, vertex)
 
 
 # The rotation right-hand side's residual may be ROTATION_SHARE/|λrot| times the load's (`ViscousLU`):

@@ -88,7 +88,9 @@ BOUNDS = {
     "dt_max": Bound(1e-8, 1e3, "largest step of error-controlled steps"),
     "output_dt": Bound(0, 1e4, "field output interval; 0: every output_every steps"),
 }
-CHOICES = {"load": LOADS, "periphery": PERIPHERIES, "scheme": SCHEMES, "extrapolation": EXTRAPOLATIONS}
+BOUNDARY_VELOCITIES = ("plane", "quadratic")   # Numerics.boundary_velocity, fvcell.boundary_rows
+CHOICES = {"load": LOADS, "periphery": PERIPHERIES, "scheme": SCHEMES, "extrapolation": EXTRAPOLATIONS,
+           "boundary_velocity": BOUNDARY_VELOCITIES}
 
 
 def _out_of_range(name, value, allowed):
@@ -204,6 +206,11 @@ class Numerics:
     Γm = Γmⁿ (Γmⁿ/Γmⁿ⁻¹)^ω (linear in log Γm, so it stays positive), which makes the whole step
     second order. "auto" (default): "lagged" with a fixed step, "linear" with rtol > 0 (a controller
     needs one order for all parts); `explicit_order` says which one a run uses.
+
+    boundary_velocity: how the boundary vertices, which the area follows, get their velocity from
+    the cell-centred β: "plane" (default: P's one-sided weighted least-squares plane, as every
+    vertex) or "quadratic" (a weighted least-squares quadratic through two cell rings,
+    `fvcell.boundary_rows`; 2.5–10 times smaller area errors on the uniform scene, docs/validation.md).
     """
 
     dt: float = 1e-3
@@ -217,6 +224,7 @@ class Numerics:
     dt_max: float = 2e-2
     output_dt: float = 0.0
     extrapolation: str = "auto"
+    boundary_velocity: str = "plane"
 
     def __post_init__(self):
         lo, hi = RTOL_RANGE

@@ -105,6 +105,7 @@ class ForceBalanceFlow:
     model: object
     delta0: np.ndarray
     tolerance: float = RTOL
+    boundary: str = "plane"
     last: object = None
     balance: force_balance.ForceBalance | None = None
     _pending: object = field(default=None, repr=False, compare=False)
@@ -130,7 +131,8 @@ class ForceBalanceFlow:
     def attach(self, mesh):
         """Write the force balance on the stepper's mesh (once per run)."""
         solver = ViscousLU(rigid=self.model.xi == 0, tolerance=self.tolerance)
-        self.balance = force_balance.ForceBalance(mesh, self.model, self.delta0, solver=solver)
+        self.balance = force_balance.ForceBalance(mesh, self.model, self.delta0, solver=solver,
+                                                  boundary=self.boundary)
 
     def reset(self):
         """Drop the viscous solver's kept factor and warm start (`force_balance.ViscousLU.reset`)."""
@@ -171,7 +173,8 @@ def _flow_and_options(setup: Setup):
     and the solve tolerances tied to its rtol (`solvers.solve_tolerances`)."""
     num = setup.params.numerics
     viscous, transport = solve_tolerances(num.rtol)
-    flow = ForceBalanceFlow(setup.topo, setup.params.model, setup.delta0, tolerance=viscous)
+    flow = ForceBalanceFlow(setup.topo, setup.params.model, setup.delta0, tolerance=viscous,
+                            boundary=num.boundary_velocity)
     return flow, dict(scheme=num.scheme, extrapolation=num.explicit_order, transport_tolerance=transport)
 
 

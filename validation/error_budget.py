@@ -20,25 +20,26 @@ Against Ȧ(β_exact at the vertices) = 2 u(1) A_polygon, the relative error spli
 and the polygon itself: 2 u(1) A_polygon against the circle's 2π u(1) (a factor that cancels in
 A(t)/A(0)). Also the velocity error at t = 0 (relative, volume-weighted L2 at the cell centres).
 
-A what-if, not fvcell's method: the boundary vertices' values from a weighted least-squares
-quadratic through the cells within two rings of the vertex (`quadratic_boundary_rows`), exact for
-quadratic fields, in place of P's rows for the vertex motion only. With --runs, the same what-if
-through whole runs: the largest difference of A(t)/A(0) over t ≤ 1 between fvcell at the paper's
-fixed step τ = 1e-3 (with P's rows, and with the quadratic rows at the boundary) and the FEM
-reference at its finest level of `validation refine` (16k triangles, τ = 5e-4; taken from
-results/validation/runs when that run is there, else run and kept there), for paper-uniform with
-both loads and paper-polarized. Writes error-budget.md and error-budget.json to --out.
+The alternative fvcell offers, `--set boundary_velocity=quadratic` (`fvcell.boundary_rows`): the
+boundary vertices' values from a weighted least-squares quadratic through the cells within two rings
+of the vertex, exact for quadratic fields, in place of P's rows for the vertex motion only. With
+--runs, both through whole runs: the largest difference of A(t)/A(0) over t ≤ 1 between fvcell at
+the paper's fixed step τ = 1e-3 (P's rows; the quadratic rows) and the FEM reference at its finest
+level of `validation refine` (16k triangles, τ = 5e-4; taken from results/validation/runs when
+that run is there, else run and kept there), for both scenes and both loads. With --spread, the
+polarized scene at several sizes close together: its front (width 0.02, under-resolved below ~50k
+cells) meets each mesh differently, so the error at one size is partly chance; the spread and the
+median over the sizes say what a single mesh cannot. Writes error-budget.md and error-budget.json
+to --out.
 """
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 
 OUT = Path(__file__).resolve().parents[1] / "docs" / "validation"
 LOADS = ("total-stress", "paper-weak-form")
@@ -48,55 +49,16 @@ def add_arguments(p):
     p.add_argument("--sizes", type=int, nargs="+", default=[1000, 2000, 5000, 10000, 20000])
     p.add_argument("--out", type=Path, default=OUT)
     p.add_argument("--runs", type=int, nargs="*", default=None, metavar="CELLS",
-                   help="also the run-level what-if at these fvcell sizes (no sizes: 5000)")
-    p.add_argument("--workers", type=int, default=2, help="processes for the what-if's runs (default 2)")
-
-
-def quadratic_boundary_rows(topo, points, centres, vertices, smooth=None, theta=0.05) -> sp.csr_matrix:
-    """(Nv × Nc) rows for `vertices` (the other rows empty): the value at the vertex of the weighted
-    least-squares quadratic c0 + c·dx + dxᵀ H dx through the values at the centres of the cells within
-    two cell rings of the vertex (cells sharing a vertex with a cell at the vertex), weights 1/|dx|².
-    Exact for quadratic fields. Batched over the vertices (the stencils padded with zero weights).
-    `smooth`: a value per cell (the active stress f); a vertex whose stencil sees it vary by more
-    than `theta` of its largest magnitude there (a front: β has a kink) gets an empty row, for the
-    caller to keep its plane."""
-    nc, nv = topo.n_cells, len(points)
-    VC = sp.csr_matrix((np.ones(3 * nc), (topo.triangles.ravel(), np.repeat(np.arange(nc), 3))), shape=(nv, nc))
-    ring2 = (VC[vertices] @ VC.T @ VC).tocsr()   # cells within two rings of each vertex
-    ring2.data[:] = 1.0
-    counts = np.diff(ring2.indptr)
-    k = int(counts.max())
-    rows = np.repeat(np.arange(len(vertices)), counts)
-    slot = np.arange(len(ring2.indices)) - np.repeat(ring2.indptr[:-1], counts)
-    cells = np.zeros((len(vertices), k), np.int64)
-    cells[rows, slot] = ring2.indices
-    live = np.zeros((len(vertices), k), bool)
-    live[rows, slot] = True
-    dx = centres[cells] - points[np.asarray(vertices)][:, None, :]
-    x, y = dx[..., 0], dx[..., 1]
-    w = np.where(live, 1.0 / np.where(live, x * x + y * y, 1.0), 0.0)
-    A = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], -1)      # (nb, k, 6)
-    N = np.einsum("bki,bk,bkj->bij", A, w, A)
-    e0 = np.zeros((len(vertices), 6, 1))
-    e0[:, 0, 0] = 1.0
-    c = np.linalg.solve(N, e0)[..., 0]                                  # N⁻¹ e0 (N symmetric)
-    weights = w * np.einsum("bki,bi->bk", A, c)
-    if smooth is not None:
-        f = np.where(live, np.asarray(smooth, float)[cells], np.nan)
-        spread = np.nanmax(f, 1) - np.nanmin(f, 1)
-        live &= (spread <= theta * np.nanmax(np.abs(f), 1))[:, None]
-    return sp.csr_matrix((weights[live], (np.asarray(vertices)[rows][live[rows, slot]], cells[live])), shape=(nv, nc))
-
-
-def with_rows(P, q) -> sp.csr_matrix:
-    """P with each row that q holds replaced by q's (both Nv × Nc)."""
-    has = (np.diff(q.tocsr().indptr) > 0).astype(float)
-    return (sp.diags(1.0 - has) @ P + q).tocsr()
+                   help="also whole runs with both boundary velocities at these fvcell sizes (no sizes: 5000)")
+    p.add_argument("--spread", type=int, nargs="*", default=None, metavar="CELLS",
+                   help="also the polarized scene's whole runs at these sizes (close together: the spread over meshes)")
+    p.add_argument("--workers", type=int, default=2, help="processes for the runs (default 2)")
 
 
 def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
     """The t = 0 budget at `cells` for `load` (no_ring: δ ≡ 1, the check that the discrete solution
     is exact when the exact one is linear)."""
+    from fvcell.boundary_rows import BoundaryQuadratic
     from fvcell.force_balance import ForceBalance, periphery
     from fvcell.fvmesh import FVMesh
     from fvcell.geometry import Topology, stencil_matrix
@@ -131,71 +93,45 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
 
     r_exact = rate(bv)
     u1 = float(exact(np.array([[1.0, 0.0]]))[0, 0])
-    Q = with_rows(P, quadratic_boundary_rows(topo, d.points, g.centres, d.boundary))
+    q = BoundaryQuadratic.of(topo)
+    wq = q.weights(d.points, g.centres)
+
+    def quadratic(V, cell_values):   # P's vertex values with the boundary rows the quadratic's
+        V = V.copy()
+        V[q.vertices] = q.apply(wq, cell_values)
+        return V
+
+    vq = ForceBalance(mesh, m, delta, boundary="quadratic").solve(one, one)   # the run's own option
     l2 = float(np.sqrt(np.sum(g.volumes[:, None] * (v.beta - bc) ** 2) / np.sum(g.volumes[:, None] * bc ** 2)))
     return {"cells": int(topo.n_cells), "load": load, "no_ring": no_ring, "velocity_l2": l2,
             "area_rate": (rate(v.vertex) - r_exact) / r_exact,
             "reconstruction": (rate(P @ bc) - r_exact) / r_exact,
             "solve": rate(P @ (v.beta - bc)) / r_exact,
             "polygon_vs_circle": (r_exact - 2 * np.pi * u1) / (2 * np.pi * u1),
-            "quadratic_area_rate": (rate(Q @ v.beta) - r_exact) / r_exact,
-            "quadratic_reconstruction": (rate(Q @ bc) - r_exact) / r_exact}
-
-
-@contextlib.contextmanager
-def quadratic_boundary_motion(theta: float = 0.0):
-    """Within the block, fvcell's force balance hands the stepper boundary vertex velocities from
-    `quadratic_boundary_rows` (recomputed on each geometry) instead of P's: the what-if of this
-    module, patched in here and undone on exit; fvcell itself is not changed. theta > 0: keep P's
-    plane where the active stress f varies by more than theta within the vertex's stencil (a front)."""
-    from dataclasses import replace
-
-    from fvcell import force_balance
-
-    original = force_balance.ForceBalance.solve
-
-    def solve(self, *args, **kwargs):
-        v = original(self, *args, **kwargs)
-        topo, g = self.mesh.topo, self.mesh.geom
-        bv = np.unique(topo.faces[topo.right < 0].ravel())
-        smooth = None
-        if theta > 0:
-            from fvcell.stress import active_stress
-
-            smooth = active_stress(*self.force._state, self.model)
-        Q = quadratic_boundary_rows(topo, self.mesh.points, g.centres, bv, smooth, theta)
-        vertex = v.vertex.copy()
-        use = bv[np.diff(Q.indptr)[bv] > 0]   # vertices with a quadratic row
-        vertex[use] = (Q @ v.beta)[use]
-        return replace(v, vertex=vertex)
-
-    force_balance.ForceBalance.solve = solve
-    try:
-        yield
-    finally:
-        force_balance.ForceBalance.solve = original
+            "quadratic_area_rate": (rate(vq.vertex) - r_exact) / r_exact,
+            "quadratic_reconstruction": (rate(quadratic(P @ bc, bc)) - r_exact) / r_exact}
 
 
 RUN_CASES = (("paper-uniform", "total-stress", 1.0), ("paper-uniform", "paper-weak-form", 1.0),
-             ("paper-polarized", "total-stress", 2.0))   # the reference's t_end (refine's); compared over t <= 1
+             ("paper-polarized", "total-stress", 2.0), ("paper-polarized", "paper-weak-form", 2.0))
+# (scene, load, the reference's t_end: refine's); compared over t <= 1
 
 
-VARIANTS = {"P": None, "quadratic": 0.0, "limited": 0.05}   # name -> theta (None: P's planes)
-LIMIT = VARIANTS["limited"]
+VARIANTS = {"P": "plane", "quadratic": "quadratic"}   # name -> Numerics.boundary_velocity
+SPREAD_CASE = ("paper-polarized", "total-stress", 2.0)
 
 
-def _whatif_job(scene, load, cells, theta):
-    """(t, area, triangles) of one fvcell run at τ = 1e-3, T = 1, with P's rows (theta None) or the
-    quadratic boundary rows (theta 0: everywhere; > 0: not where f varies by more, a front)."""
+def _whatif_job(scene, load, cells, boundary):
+    """(t, area, triangles) of one fvcell run at τ = 1e-3, T = 1, its boundary vertices moving with
+    `boundary` (Numerics.boundary_velocity: "plane", P's rows, or "quadratic")."""
     from .compare import run_method, scene_params
 
-    p = scene_params(scene, overrides=dict(load=load, cells=cells, dt=1e-3, t_end=1.0))
-    with quadratic_boundary_motion(theta) if theta is not None else contextlib.nullcontext():
-        r = run_method("fv", scene, p)   # not cached: the what-if's series is not fvcell's
+    p = scene_params(scene, overrides=dict(load=load, cells=cells, dt=1e-3, t_end=1.0, boundary_velocity=boundary))
+    r = run_method("fv", scene, p)
     return np.asarray(r.series["t"]), np.asarray(r.series["area"]), r.n_cells
 
 
-def run_whatif(sizes, runs_dir=None, workers: int = 2) -> list:
+def run_whatif(sizes, runs_dir=None, workers: int = 2, cases=None) -> list:
     """Area error over t <= 1, fvcell with P's and with the quadratic boundary rows at each size of
     `sizes` and the FEM run at 5k, against two references: refine's finest FEM level (16k, τ = 5e-4)
     and the Richardson extrapolation of its two finest levels (4k at τ = 1e-3 and 16k at τ = 5e-4;
@@ -215,10 +151,11 @@ def run_whatif(sizes, runs_dir=None, workers: int = 2) -> list:
 
     pool = SingleThreadPool(workers)
     try:
-        futures = {(c, n, v): pool.submit(_whatif_job, *c[:2], n, th) for c in RUN_CASES for n in sizes
-                   for v, th in VARIANTS.items()}
+        cases = tuple(cases or RUN_CASES)
+        futures = {(c, n, v): pool.submit(_whatif_job, *c[:2], n, b) for c in cases for n in sizes
+                   for v, b in VARIANTS.items()}
         out = []
-        for scene, load, t_ref in RUN_CASES:
+        for scene, load, t_ref in cases:
             (t16, a16), (t4, a4) = fem(scene, load, 16000, 5e-4, t_ref), fem(scene, load, 4000, 1e-3, t_ref)
             t5, a5 = fem(scene, load, 5000, 1e-3, t_ref)
 
@@ -278,25 +215,43 @@ def main(args, argv=None) -> int:
     lines += ["## Check: no ring (δ ≡ 1, the exact β linear)", "",
               "| load | cells | velocity L2 | dA/dt(0) |", "|---|---|---|---|"]
     lines += [f"| {c['load']} | {c['cells']} | {c['velocity_l2']:.1e} | {c['area_rate']:+.1e} |" for c in checks]
-    runs = []
+    runs, spread = [], []
+    head = ("| scene | load | cells | fvcell, P's rows (default) | fvcell, quadratic boundary rows | FEM 5k, τ = 1e-3 | "
+            "the 16k level's own error |", "|---|---|---|---|---|---|---|")
+
+    def table(rs):
+        return [f"| {r['scene']} | {r['load']} | {r['cells']} | " + " | ".join(f"{r[v][0]:.2e} / {r[v][1]:.2e}" for v in VARIANTS)
+                + f" | {r['fem_5k'][0]:.2e} / {r['fem_5k'][1]:.2e} | {r['reference_own_error']:.1e} |" for r in rs]
+
     if args.runs is not None:
         runs = run_whatif(args.runs or [5000], workers=args.workers)
         lines += ["", "## Through whole runs: the area error over t ≤ 1 (`--runs`)", "",
-                  "fvcell at τ = 1e-3 (2-SBDF), ε = 0.01 as in the refinement study: the largest "
+                  "fvcell at τ = 1e-3 (2-SBDF), ε = 0.01 as in the refinement study, with P's rows and with "
+                  "`--set boundary_velocity=quadratic`: the largest "
                   "|A(t)/A(0) − A_ref(t)/A_ref(0)| over t ≤ 1 against the FEM reference's finest level (16k triangles, "
                   "τ = 5e-4) / against the Richardson extrapolation of its levels 4k (τ = 1e-3) and 16k. "
                   "The finest level's own error (its distance to the extrapolation) is given per scene: "
-                  "differences below it are not resolved.", "",
-                  f"The limited what-if keeps P's plane at a boundary vertex whose stencil sees the active stress f "
-                  f"vary by more than {LIMIT:g} of its largest magnitude there (the polarized front).", "",
-                  "| scene | load | cells | fvcell, P's rows | quadratic boundary rows (what-if) | quadratic, limited at fronts (what-if) | FEM 5k, τ = 1e-3 | the 16k level's own error |",
-                  "|---|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['scene']} | {r['load']} | {r['cells']} | " +
-                  " | ".join(f"{r[v][0]:.2e} / {r[v][1]:.2e}" for v in VARIANTS) +
-                  f" | {r['fem_5k'][0]:.2e} / {r['fem_5k'][1]:.2e} | {r['reference_own_error']:.1e} |" for r in runs]
+                  "differences below it are not resolved.", "", *head]
+        lines += table(runs)
+        lines += ["", "Fitted orders in h over the sizes, against the Richardson reference: " + "; ".join(
+            f"{sc} {ld}: P {order([dict(cells=r['cells'], e=r['P'][1]) for r in runs if r['scene'] == sc and r['load'] == ld], 'e'):.2f}, "
+            f"quadratic {order([dict(cells=r['cells'], e=r['quadratic'][1]) for r in runs if r['scene'] == sc and r['load'] == ld], 'e'):.2f}"
+            for sc, ld, _ in RUN_CASES) + " (the polarized rows are pre-asymptotic: see the spread below)."]
+    if args.spread:
+        spread = run_whatif(args.spread, workers=args.workers, cases=(SPREAD_CASE,))
+        med = {v: float(np.median([r[v][1] for r in spread])) for v in VARIANTS}
+        lines += ["", "## The polarized scene over meshes close in size (`--spread`)", "",
+                  "The polarized front (width 0.02) is narrower than a cell below ~50k cells, so how it meets the "
+                  "boundary differs from mesh to mesh, and so does the area error, by a factor of up to 4 between "
+                  "meshes 5 % apart. One mesh per size cannot rank two methods there; the median over these can.", "",
+                  *head]
+        lines += table(spread)
+        lines += ["", "Median against the Richardson reference over these sizes: " +
+                  ", ".join(f"{v} {m:.2e}" for v, m in med.items()) + "."]
     lines[2] = lines[2].replace("TOOK", f"{time.perf_counter() - t0:.0f} s")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "error-budget.md").write_text("\n".join(lines) + "\n")
-    (args.out / "error-budget.json").write_text(json.dumps({"rows": rows, "no_ring": checks, "runs": runs}, indent=1))
+    (args.out / "error-budget.json").write_text(json.dumps({"rows": rows, "no_ring": checks, "runs": runs, "spread": spread},
+                                                           indent=1))
     print("\n".join(lines))
     return 0
