@@ -1,7 +1,7 @@
 """The error budget (validation/error_budget.py): the force balance it measures is exact when the
 exact solution is linear, its shares add up, and the quadratic boundary rows it reports are the
 run's own (`fvcell.boundary_rows`, tested in tests/test_boundary_rows.py)."""
-from validation.error_budget import budget
+from validation.error_budget import budget, groups
 
 
 def test_without_the_ring_the_force_balance_is_exact_and_the_budget_adds_up():
@@ -14,3 +14,7 @@ def test_without_the_ring_the_force_balance_is_exact_and_the_budget_adds_up():
     # plus the same solve error carried by them; both smaller than the plane's at this size
     assert abs(r["quadratic_area_rate"]) < 0.5 * abs(r["area_rate"])
     assert abs(r["quadratic_reconstruction"]) < 0.5 * abs(r["reconstruction"])
+
+
+def test_the_spread_is_summarised_per_group_of_close_sizes():
+    assert groups([4500, 900, 950, 1800, 2000, 1200, 6000]) == [[900, 950, 1200], [1800, 2000], [4500, 6000]]

@@ -53,6 +53,8 @@ def add_arguments(p):
     p.add_argument("--spread", type=int, nargs="*", default=None, metavar="CELLS",
                    help="also the polarized scene's whole runs at these sizes (close together: the spread over meshes)")
     p.add_argument("--workers", type=int, default=2, help="processes for the runs (default 2)")
+    p.add_argument("--render", type=Path, default=None, metavar="JSON",
+                   help="only write the report again from a saved error-budget.json (no computing)")
 
 
 def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
@@ -188,15 +190,24 @@ def order(rows, key):
     return float(np.polyfit(np.log(h), np.log(np.abs([r[key] for r in rows])), 1)[0])
 
 
-def main(args, argv=None) -> int:
-    from .docs import code_version
+def groups(sizes, ratio=1.5) -> list:
+    """`sizes` sorted into groups of sizes within `ratio` of the group's smallest."""
+    out = []
+    for n in sorted(sizes):
+        if out and n <= ratio * out[-1][0]:
+            out[-1].append(n)
+        else:
+            out.append([n])
+    return out
 
-    t0 = time.perf_counter()
-    rows = [budget(n, load) for load in LOADS for n in args.sizes]
-    checks = [budget(args.sizes[0], "total-stress", no_ring=True)]   # (paper-weak-form without a ring: β = 0)
+
+def render(data) -> str:
+    """The report (markdown) of `data`, the dict `main` computes and saves as error-budget.json:
+    rows, no_ring, runs, spread and meta (command, seconds, code)."""
+    rows, checks, runs, spread, meta = data["rows"], data["no_ring"], data["runs"], data["spread"], data["meta"]
     lines = ["# The area rate at t = 0: where the error starts", "",
-             f"`python -m validation {' '.join(argv if argv is not None else sys.argv[1:])}` (TOOK). "
-             f"{code_version()} How the split is made: the module's docstring (`validation/error_budget.py`).", "",
+             f"`{meta['command']}` ({meta['seconds']:.0f} s). {meta['code']} How the split is made: the module's "
+             "docstring (`validation/error_budget.py`)." + (f" {meta['rendered']}" if meta.get("rendered") else ""), "",
              "Uniform ρa = ρm = 1, l = 0.8, the exact radial solution. Relative errors; the area rate's error is the sum "
              "of the reconstruction's and the solve's shares (exactly).", ""]
     for load in LOADS:
@@ -215,7 +226,6 @@ def main(args, argv=None) -> int:
     lines += ["## Check: no ring (δ ≡ 1, the exact β linear)", "",
               "| load | cells | velocity L2 | dA/dt(0) |", "|---|---|---|---|"]
     lines += [f"| {c['load']} | {c['cells']} | {c['velocity_l2']:.1e} | {c['area_rate']:+.1e} |" for c in checks]
-    runs, spread = [], []
     head = ("| scene | load | cells | fvcell, P's rows (default) | fvcell, quadratic boundary rows | FEM 5k, τ = 1e-3 | "
             "the 16k level's own error |", "|---|---|---|---|---|---|---|")
 
@@ -223,8 +233,10 @@ def main(args, argv=None) -> int:
         return [f"| {r['scene']} | {r['load']} | {r['cells']} | " + " | ".join(f"{r[v][0]:.2e} / {r[v][1]:.2e}" for v in VARIANTS)
                 + f" | {r['fem_5k'][0]:.2e} / {r['fem_5k'][1]:.2e} | {r['reference_own_error']:.1e} |" for r in rs]
 
-    if args.runs is not None:
-        runs = run_whatif(args.runs or [5000], workers=args.workers)
+    def fitted(sc, ld, v):
+        return order([dict(cells=r["cells"], e=r[v][1]) for r in runs if r["scene"] == sc and r["load"] == ld], "e")
+
+    if runs:
         lines += ["", "## Through whole runs: the area error over t ≤ 1 (`--runs`)", "",
                   "fvcell at τ = 1e-3 (2-SBDF), ε = 0.01 as in the refinement study, with P's rows and with "
                   "`--set boundary_velocity=quadratic`: the largest "
@@ -233,25 +245,46 @@ def main(args, argv=None) -> int:
                   "The finest level's own error (its distance to the extrapolation) is given per scene: "
                   "differences below it are not resolved.", "", *head]
         lines += table(runs)
+        cases = list(dict.fromkeys((r["scene"], r["load"]) for r in runs))   # in the runs' order
         lines += ["", "Fitted orders in h over the sizes, against the Richardson reference: " + "; ".join(
-            f"{sc} {ld}: P {order([dict(cells=r['cells'], e=r['P'][1]) for r in runs if r['scene'] == sc and r['load'] == ld], 'e'):.2f}, "
-            f"quadratic {order([dict(cells=r['cells'], e=r['quadratic'][1]) for r in runs if r['scene'] == sc and r['load'] == ld], 'e'):.2f}"
-            for sc, ld, _ in RUN_CASES) + " (the polarized rows are pre-asymptotic: see the spread below)."]
-    if args.spread:
-        spread = run_whatif(args.spread, workers=args.workers, cases=(SPREAD_CASE,))
-        med = {v: float(np.median([r[v][1] for r in spread])) for v in VARIANTS}
+            f"{sc} {ld}: P {fitted(sc, ld, 'P'):.2f}, quadratic {fitted(sc, ld, 'quadratic'):.2f}" for sc, ld in cases)
+            + " (the polarized rows are pre-asymptotic: see the spread below)."]
+    if spread:
         lines += ["", "## The polarized scene over meshes close in size (`--spread`)", "",
                   "The polarized front (width 0.02) is narrower than a cell below ~50k cells, so how it meets the "
                   "boundary differs from mesh to mesh, and so does the area error, by a factor of up to 4 between "
-                  "meshes 5 % apart. One mesh per size cannot rank two methods there; the median over these can.", "",
+                  "meshes 5 % apart. One mesh per size cannot rank two methods there; the median over several can.", "",
                   *head]
         lines += table(spread)
-        lines += ["", "Median against the Richardson reference over these sizes: " +
-                  ", ".join(f"{v} {m:.2e}" for v, m in med.items()) + "."]
-    lines[2] = lines[2].replace("TOOK", f"{time.perf_counter() - t0:.0f} s")
+        by = {r["cells_target"]: r for r in spread}
+        lines += ["", "Median against the Richardson reference over each group of sizes: " + "; ".join(
+            f"{g[0]}–{g[-1]} cells: " + ", ".join(f"{v} {np.median([by[n][v][1] for n in g]):.2e}" for v in VARIANTS)
+            for g in groups(by)) + "."]
+    return "\n".join(lines) + "\n"
+
+
+def main(args, argv=None) -> int:
+    from .docs import code_version
+
+    if args.render:   # the report again from a saved JSON (its numbers and provenance unchanged)
+        data = json.loads(Path(args.render).read_text())
+        data["meta"]["rendered"] = f"(This page written again from error-budget.json. {code_version()})"
+        md = render(data)
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "error-budget.md").write_text(md)
+        print(md)
+        return 0
+    t0 = time.perf_counter()
+    rows = [budget(n, load) for load in LOADS for n in args.sizes]
+    checks = [budget(args.sizes[0], "total-stress", no_ring=True)]   # (paper-weak-form without a ring: β = 0)
+    runs = run_whatif(args.runs or [5000], workers=args.workers) if args.runs is not None else []
+    spread = run_whatif(args.spread, workers=args.workers, cases=(SPREAD_CASE,)) if args.spread else []
+    meta = {"command": f"python -m validation {' '.join(argv if argv is not None else sys.argv[1:])}",
+            "seconds": time.perf_counter() - t0, "code": code_version()}
+    data = {"rows": rows, "no_ring": checks, "runs": runs, "spread": spread, "meta": meta}
+    md = render(data)
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "error-budget.md").write_text("\n".join(lines) + "\n")
-    (args.out / "error-budget.json").write_text(json.dumps({"rows": rows, "no_ring": checks, "runs": runs, "spread": spread},
-                                                           indent=1))
-    print("\n".join(lines))
+    (args.out / "error-budget.md").write_text(md)
+    (args.out / "error-budget.json").write_text(json.dumps(data, indent=1))
+    print(md)
     return 0
