@@ -10,10 +10,10 @@ instead fits c0 + c·dx + dxᵀ H dx (weights 1/|dx|²) through the cells within
 the vertex, exact for quadratic fields; the vertex takes c0.
 
 The stencils depend on the topology only and are built once (`BoundaryQuadratic.of`); each step
-computes the weights on the new positions, batched over the boundary vertices: one (nb, 6, 6)
-solve, about 0.1 ms at 5k cells.
+computes the weights on the new positions, batched over the boundary vertices (one (nb, 6, 6)
+solve): 0.46 ms a step at 5k cells, 3.4 % of a fixed step (interleaved pairs, 2026-12-24).
 
->>> from fvcell.geometry import Topology, cell_volumes
+>>> from fvcell.geometry import Topology
 >>> from fvcell.mesh import disk_mesh
 >>> d = disk_mesh(600)
 >>> q = BoundaryQuadratic.of(Topology.from_triangles(d.triangles))
