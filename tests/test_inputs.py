@@ -24,9 +24,20 @@ CHEAP_RANGES = {"cells": (200, 400), "t_end": (1e-4, 1e-3), "dt": (1e-4, 3e-4), 
                 "checkpoint_every": (0, 5), "output_dt": (0.0, 3e-4), "dt_max": (1e-5, 1.0), "rtol": (1e-4, 0.1)}
 
 
+def _long(name, v) -> bool:
+    """True for a NASTY value of t_end that is valid and makes the run long: t_end = 5000 at the cheap
+    dt is 5e7 steps, accepted (below MAX_FIXED_STEPS) and hours long, a hang rather than a test."""
+    try:
+        x = float(v)
+    except ValueError:
+        return False
+    return name == "t_end" and BOUNDS[name].holds(x) and x > CHEAP_RANGES[name][1]
+
+
 def _value(name):
-    """A drawn value for parameter `name`: one of NASTY, or a valid one (a choice, or a number in
-    its bound, the size parameters kept cheap)."""
+    """A drawn value for parameter `name`: one of NASTY (but a valid t_end that would run long), or a
+    valid one (a choice, or a number in its bound, the size parameters kept cheap)."""
+    nasty = [v for v in NASTY if not _long(name, v)]
     if name in CHOICES:
         valid = st.sampled_from(CHOICES[name])
     elif name in CHEAP_RANGES:
@@ -35,7 +46,7 @@ def _value(name):
     else:
         b = BOUNDS[name]
         valid = st.floats(float(b.lo), float(min(b.hi, 1e6)), allow_nan=False).map(repr)
-    return st.one_of(st.sampled_from(NASTY), valid)
+    return st.one_of(st.sampled_from(nasty), valid)
 
 
 @st.composite
