@@ -30,8 +30,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from .parameters import BOUNDARY_VELOCITIES  # noqa: F401  (the choices of Numerics.boundary_velocity)
-
 
 @dataclass(frozen=True)
 class BoundaryQuadratic:

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import LOADS  # noqa: F401
-from .boundary_rows import BOUNDARY_VELOCITIES, BoundaryQuadratic
+from .parameters import BOUNDARY_VELOCITIES, LOADS  # noqa: F401
+from .boundary_rows import BoundaryQuadratic
 from .geometry import stencil_matrix
 from .solvers import RTOL, KeptFactorKrylov
 from .stress import (Operator, active_stress, consistent_geometry, loads, periphery,  # noqa: F401

@@ -82,7 +82,7 @@ def test_same_step_ratios_recover_known_accuracy_and_cost():
     assert abs(v["cells"] - 2.0) < 1e-12 and abs(v["cost"] - 0.5) < 1e-12
     assert abs(v["fv"][0] - 2000) < 1e-9 and abs(v["fem"][0] - 1000) < 1e-9
     assert ("s", 1e-4) not in out          # FEM's ladder reaches 2e-4 at most: not bracketed, no ratio
-    assert out[("s", "step", 1000)] == 0.25  # the same mesh size, the cost of a step alone
+    assert wp.step_cost_ratios(rows)[("s", 1000)] == 0.25  # the same mesh size, the cost of a step alone
     assert wp._at_error(wp._ladder(rows, "s", "fem", wp.REF_DT), "area", 3e-4)[0] == pytest.approx(1e3 / 0.3)
 
 

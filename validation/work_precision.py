@@ -515,10 +515,9 @@ def same_step_ratios(rows, q, dt=REF_DT, levels=None) -> dict:
     """fvcell against FEM at the same time stepping (both the paper's 2-SBDF at the fixed step dt),
     per scene and error level that both mesh ladders bracket: {(scene, level): dict(cells=N_fv/N_fem,
     cost=cost_fv/cost_fem, fv=(N, s), fem=(N, s))} at equal error of q (`_at_error`), so `cells`
-    is the spatial accuracy per cell and `cost` adds the cost of a step on those meshes; and
-    {(scene, "step", target): cost_fv/cost_fem} at the same target mesh size (the cost of a step
-    alone). Against `front_ratios` (each method's cheapest run at any stepping) this separates the
-    spatial lead from what fvcell's stepping (error control, the stiff schemes) buys."""
+    is the spatial accuracy per cell and `cost` adds the cost of a step on those meshes. Against
+    `front_ratios` (each method's cheapest run at any stepping) this separates the spatial lead from
+    what fvcell's stepping (error control, the stiff schemes) buys."""
     out = {}
     for sc in sorted({r["scene"] for r in rows}):
         fv, fe = _ladder(rows, sc, "fvcell", dt), _ladder(rows, sc, "fem", dt)
@@ -526,10 +525,18 @@ def same_step_ratios(rows, q, dt=REF_DT, levels=None) -> dict:
             a, b = _at_error(fv, q, lev), _at_error(fe, q, lev)
             if a and b:
                 out[(sc, lev)] = dict(cells=a[0] / b[0], cost=a[1] / b[1], fv=a, fem=b)
-        by = {r["target_cells"]: r for r in fe}
-        for r in fv:
+    return out
+
+
+def step_cost_ratios(rows, dt=REF_DT) -> dict:
+    """{(scene, target cells): fvcell's wall time / FEM's} at the fixed step dt on the same target
+    mesh size: the cost of a step alone."""
+    out = {}
+    for sc in sorted({r["scene"] for r in rows}):
+        by = {r["target_cells"]: r for r in _ladder(rows, sc, "fem", dt)}
+        for r in _ladder(rows, sc, "fvcell", dt):
             if r["target_cells"] in by:
-                out[(sc, "step", r["target_cells"])] = r["wall_time"] / by[r["target_cells"]]["wall_time"]
+                out[(sc, r["target_cells"])] = r["wall_time"] / by[r["target_cells"]]["wall_time"]
     return out
 
 
@@ -661,17 +668,14 @@ def report(rows, out, command, refs=None, load="") -> Path:
           "front ratio |", "|---|---|---|---|---|---|---|---|"]
     for q in QUANTITIES:
         fr = front_ratios(rows, q)
-        for key, v in same_step_ratios(rows, q).items():
-            if key[1] == "step":
-                continue
-            sc, lev = key
+        for (sc, lev), v in same_step_ratios(rows, q).items():
             front = fr.get((sc, lev))
             L.append(f"| {sc} | {q} | {lev:g} | {v['cells']:.2f} | {v['cost']:.2f} | {v['fv'][0]:.0f}, "
                      f"{_f(v['fv'][1], '.3g')} | {v['fem'][0]:.0f}, {_f(v['fem'][1], '.3g')} | "
                      f"{_f(front[0] if front else None, '.2f')} |")
-    steps = {k: v for k, v in same_step_ratios(rows, QUANTITIES[0]).items() if k[1] == "step"}
+    steps = step_cost_ratios(rows)
     L += ["", f"The cost of a step alone: fvcell's wall time ÷ FEM's on the same target mesh at dt = {REF_DT:g}: "
-          + "; ".join(f"{sc} " + ", ".join(f"{c}: {v:.2f}" for (s2, _, c), v in steps.items() if s2 == sc)
+          + "; ".join(f"{sc} " + ", ".join(f"{c}: {v:.2f}" for (s2, c), v in steps.items() if s2 == sc)
                       for sc in sorted({k[0] for k in steps})) + "."]
     L += ["", "## Tolerance proportionality (fvcell-adaptive)", "",
           "Time error of the adaptive runs against the zero-step limit on the same mesh (Richardson from the two "
