@@ -32,6 +32,7 @@ EXTRAPOLATIONS = ("auto", "lagged", "linear")
 RTOL_RANGE = (1e-10, 0.1)
 MIN_CELLS, MAX_CELLS = 200, 120_000
 MAX_FIXED_STEPS = 10**8
+MAX_FRAMES = 10**6   # field outputs a run may write with output_dt (each is a file)
 # The paper's own time stepping (eqs 3.38–3.40): 2-SBDF at the fixed step dt. `fvcell run
 # --paper-stepping`, `fvcell.run(**PAPER_STEPPING)`. The defaults are error-controlled steps instead.
 PAPER_STEPPING = {"rtol": 0.0, "scheme": "sbdf2"}
@@ -236,6 +237,9 @@ class Numerics:
         _validate(self, checked=("rtol",))
         if self.t_end < self.dt:
             raise _out_of_range("t_end", self.t_end, f"t_end >= dt = {self.dt!r}")
+        if self.output_dt and self.t_end / self.output_dt > MAX_FRAMES:
+            raise _out_of_range("output_dt", self.output_dt, f"output_dt = 0 or output_dt >= t_end / {MAX_FRAMES:g} = "
+                                f"{self.t_end / MAX_FRAMES:g} (at most {MAX_FRAMES:g} field outputs)")
         if self.output_dt > self.t_end:
             raise _out_of_range("output_dt", self.output_dt, f"output_dt <= t_end = {self.t_end!r} (0: every "
                                 "output_every steps)")
@@ -246,9 +250,9 @@ class Numerics:
             if not self._whole(self.t_end):
                 raise ValueError(f"parameter 't_end' = {self.t_end!r} is not a whole number of steps of dt = "
                                  f"{self.dt!r}: allowed t_end = k * dt")
-            if self.output_dt and not self._whole(self.output_dt):
+            if self.output_dt and (not self._whole(self.output_dt) or round(self.output_dt / self.dt) < 1):
                 raise ValueError(f"parameter 'output_dt' = {self.output_dt!r} is not a whole number of steps of "
-                                 f"dt = {self.dt!r}: allowed output_dt = k * dt (or rtol > 0)")
+                                 f"dt = {self.dt!r}: allowed output_dt = k * dt, k >= 1 (or rtol > 0)")
 
     def _whole(self, t) -> bool:
         return abs(t / self.dt - round(t / self.dt)) <= 1e-9 * max(1.0, t / self.dt)
