@@ -104,6 +104,21 @@ def test_levels():
     assert [L.cells for L in ref.levels(3, 4000, 2e-3, "time")] == [4000] * 3
 
 
+def test_run_cache_keys_fem_runs_without_fvcell_only_fields(tmp_path):
+    # The FEM reference does not read boundary_velocity: both values give one cached FEM run, while
+    # fvcell's runs are keyed (and checked) by it.
+    plane, quad = (Parameters().with_overrides(dict(boundary_velocity=b, cells=200)) for b in ("plane", "quadratic"))
+    assert cmp.run_key("fem", "paper-uniform", plane) == cmp.run_key("fem", "paper-uniform", quad)
+    assert cmp.run_key("fv", "paper-uniform", plane) != cmp.run_key("fv", "paper-uniform", quad)
+    for method in ("fem", "fv"):
+        cmp.save_run(cmp.Run(method, "paper-uniform", plane, {"t": np.zeros(2)}, 1.0, 10), tmp_path)
+    assert cmp.load_run("fem", "paper-uniform", quad, tmp_path) is not None
+    assert cmp.load_run("fv", "paper-uniform", quad, tmp_path) is None
+    assert cmp.load_run("fv", "paper-uniform", plane, tmp_path) is not None
+    other = plane.with_overrides(dict(dt=2e-3))       # a field FEM does read still tells runs apart
+    assert cmp.load_run("fem", "paper-uniform", other, tmp_path) is None
+
+
 def test_cli_parses_subcommands():
     from validation.__main__ import SUBCOMMANDS, parser
 

@@ -189,8 +189,22 @@ def scene_params(scene: str, params: Parameters | None = None, overrides: dict |
     return p.with_overrides(dict(overrides or {}))
 
 
+# Numerics fields only fvcell reads: the FEM reference's cached runs must not depend on them (a
+# changed fvcell default would otherwise re-run every FEM level).
+FEM_IGNORES = ("boundary_velocity",)
+
+
+def cache_params(method: str, params: Parameters) -> dict:
+    """`params` as the cache of `method`'s runs keys and checks them: all of them for fvcell; for the
+    FEM reference without the fvcell-only Numerics fields `FEM_IGNORES`."""
+    d = params.to_dict()
+    if method == "fem":
+        d["numerics"] = {k: v for k, v in d["numerics"].items() if k not in FEM_IGNORES}
+    return d
+
+
 def run_key(method: str, scene: str, params: Parameters) -> str:
-    blob = json.dumps({"method": method, "scene": scene, "params": params.to_dict()}, sort_keys=True)
+    blob = json.dumps({"method": method, "scene": scene, "params": cache_params(method, params)}, sort_keys=True)
     n = params.numerics
     return (f"{method}-{scene}-{params.model.load}-c{n.cells}-dt{n.dt:g}-T{n.t_end:g}-"
             f"{hashlib.sha1(blob.encode()).hexdigest()[:10]}")
@@ -228,7 +242,8 @@ def load_run(method: str, scene: str, params: Parameters, folder: Path) -> Run |
         return None
     with np.load(path) as z:
         meta = json.loads(str(z["meta"]))
-        if meta["params"] != params.to_dict() or meta["method"] != method or meta["scene"] != scene:
+        if (meta["method"] != method or meta["scene"] != scene
+                or cache_params(method, Parameters.from_dict(meta["params"])) != cache_params(method, params)):
             return None
         series = {k[2:]: np.asarray(z[k]) for k in z.files if k.startswith("s_")}
     return Run(method, scene, params, series, meta["wall_time"], meta["n_cells"], cached=True)
