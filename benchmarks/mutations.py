@@ -200,6 +200,18 @@ MUTATIONS = [
     Mutation("checkpoint-history-step", "fvcell/checkpoint.py",
              'float(state["prev_dt"]))', '2.0 * float(state["prev_dt"]))',
              "the restored history's step τ_{n−1} doubled (checkpoint.restore)"),
+    # --- the boundary vertices' quadratic rows (issue 33) ---------------------------------------------
+    Mutation("boundary-rows-xy-dropped", "fvcell/boundary_rows.py",
+             "x * x, x * y, y * y], -1)", "x * x, x * x * x, y * y], -1)",
+             "the quadratic's x·y column replaced by x³ (boundary_rows.weights; no longer exact for quadratics)"),
+    Mutation("boundary-rows-origin-shifted", "fvcell/boundary_rows.py",
+             "dx = centres[self.cells] - points[self.vertices][:, None, :]",
+             "dx = centres[self.cells] - 0.999 * points[self.vertices][:, None, :]",
+             "the fit's origin at 0.999 x_v instead of the vertex (boundary_rows.weights)"),
+    Mutation("boundary-rows-not-applied", "fvcell/force_balance.py",
+             "vertex[q.vertices] = q.apply(q.weights(self.mesh.points, geom.centres), beta)",
+             "vertex[q.vertices] = vertex[q.vertices]",
+             "the run keeps P's planes at the boundary vertices though the quadratic is chosen (ForceBalance.solve)"),
     # --- the claims study (issue 14): its root finder, run metrics and parameters -------------------
     Mutation("claims-jump-factor", "validation/claims.py",
              'kind = "jump" if abs(df) > jump_min and slope > 20 * scale else "smooth"',

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .parameters import BOUNDARY_VELOCITIES, LOADS  # noqa: F401
+from .parameters import BOUNDARY_VELOCITIES, LOADS, Numerics  # noqa: F401
 from .boundary_rows import BoundaryQuadratic
 from .geometry import stencil_matrix
 from .solvers import RTOL, KeptFactorKrylov
@@ -66,10 +66,11 @@ class ForceBalance:
     on the mesh as it is then. `delta`: the periphery δ per cell (D4); `split`: interface vertices of δ
     interpolate side by side (`stress.split_weights`); `load`: another force object instead of the
     active stress (its `compute(geom)` as `terms.ActiveStress`'s); `boundary`: the boundary
-    vertices' velocities from P's planes ("plane") or from the two-ring quadratic ("quadratic",
-    `boundary_rows.BoundaryQuadratic`)."""
+    vertices' velocities from the two-ring quadratic ("quadratic", the default of
+    `Numerics.boundary_velocity`; `boundary_rows.BoundaryQuadratic`) or from P's planes ("plane")."""
 
-    def __init__(self, mesh, model, delta, *, split: bool = True, load=None, solver=None, boundary: str = "plane"):
+    def __init__(self, mesh, model, delta, *, split: bool = True, load=None, solver=None,
+                 boundary: str = Numerics.boundary_velocity):
         from fipy import ImplicitSourceTerm
 
         from .fvmesh import FVCellVariable

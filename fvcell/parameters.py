@@ -209,9 +209,10 @@ class Numerics:
     needs one order for all parts); `explicit_order` says which one a run uses.
 
     boundary_velocity: how the boundary vertices, which the area follows, get their velocity from
-    the cell-centred β: "plane" (default: P's one-sided weighted least-squares plane, as every
-    vertex) or "quadratic" (a weighted least-squares quadratic through two cell rings,
-    `fvcell.boundary_rows`; 2.5–10 times smaller area errors on the uniform scene, docs/validation.md).
+    the cell-centred β: "quadratic" (default: a weighted least-squares quadratic through two cell
+    rings, `fvcell.boundary_rows`; 2.5–10 times smaller area errors than the plane on the uniform
+    scene, 2× on the polarized one, docs/validation.md) or "plane" (P's one-sided weighted
+    least-squares plane, as every interior vertex; the default before issue 33).
     """
 
     dt: float = 1e-3
@@ -225,7 +226,7 @@ class Numerics:
     dt_max: float = 2e-2
     output_dt: float = 0.0
     extrapolation: str = "auto"
-    boundary_velocity: str = "plane"
+    boundary_velocity: str = "quadratic"
 
     def __post_init__(self):
         lo, hi = RTOL_RANGE

@@ -19,7 +19,7 @@ from . import force_balance
 from .diagnostics import integrals
 from .geometry import Topology
 from .mesh import DiskMesh, disk_mesh, shape_quality
-from .parameters import Parameters
+from .parameters import Numerics, Parameters
 from .scenes import get_scene
 from .force_balance import ViscousLU
 from .solvers import RTOL, solve_tolerances
@@ -105,7 +105,7 @@ class ForceBalanceFlow:
     model: object
     delta0: np.ndarray
     tolerance: float = RTOL
-    boundary: str = "plane"
+    boundary: str = Numerics.boundary_velocity
     last: object = None
     balance: force_balance.ForceBalance | None = None
     _pending: object = field(default=None, repr=False, compare=False)

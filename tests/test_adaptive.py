@@ -127,7 +127,8 @@ def smooth_ladder(scene, dts, extrapolation, cells=300):
     ends = []
     for dt in dts:
         s = Stepper.start(setup.topo, smooth.points, smooth.rho_a, smooth.rho_m, model, dt,
-                          ForceBalanceFlow(setup.topo, model, setup.delta0), scheme="sbdf2-newton",
+                          ForceBalanceFlow(setup.topo, model, setup.delta0, boundary=setup.params.numerics.boundary_velocity),
+                          scheme="sbdf2-newton",
                           extrapolation=extrapolation)
         for _ in range(round(0.4 / dt)):
             s.step()
@@ -159,14 +160,15 @@ def test_extrapolated_myosin_coefficient_keeps_myosin_second_order():
     """The myosin diffusivity Γm(ρa) extrapolated to tⁿ⁺¹ (linear in log Γm) is what keeps ρm second
     order where ρa moves (paper-polarized; in the uniform scene ρa is near its steady state and it
     does not show): max|Δρm| between consecutive τ = 1e-2 … 1.25e-3 from a smooth state
-    (`smooth_ladder`) falls at orders 1.98, 1.95; with Γm frozen at ρaⁿ (the mesh still AB2) it was
-    1.44, 0.98. The vertices are second order with it (2.02, 2.14)."""
+    (`smooth_ladder`) falls at orders 2.26, 1.94 (the first pair, at τ = 1e-2, not yet asymptotic;
+    1.98, 1.95 with P's planes at the boundary); with Γm frozen at ρaⁿ (the mesh still AB2) it was
+    1.44, 0.98. The vertices are second order with it (2.28, 1.93)."""
     ends = smooth_ladder("paper-polarized", (1e-2, 5e-3, 2.5e-3, 1.25e-3), "linear")
     dm = [np.max(np.abs(b.rho_m - a.rho_m)) for a, b in zip(ends, ends[1:])]
     dx = [np.max(np.abs(b.points - a.points)) for a, b in zip(ends, ends[1:])]
     print("\nrho_m changes", ", ".join(f"{d:.2e}" for d in dm), "orders", np.round(orders(dm), 3),
           "| x orders", np.round(orders(dx), 3))
-    assert np.all(np.abs(orders(dm) - 2) < 0.15)
+    assert np.all(orders(dm) > 1.85) and abs(orders(dm)[-1] - 2) < 0.1
     assert np.all(orders(dx) > 1.85)
 
 
@@ -208,14 +210,15 @@ def test_adaptive_error_follows_the_tolerance(adaptive_run):
 
 @pytest.mark.parametrize("cells, t_end, rtol, scheme, every, kill", [
     ("300", "0.3", "1e-4", "sbdf2-stiff", 20, 47),
-    ("1000", "3.25", "1e-3", "sbdf2-newton", 100, 205)])
+    ("1000", "3.25", "1e-3", "sbdf2-newton", 101, 207)])
 def test_resumed_adaptive_run_equals_an_uninterrupted_one(tmp_path, monkeypatch, cells, t_end, rtol, scheme, every,
                                                           kill):
     """A run killed after its checkpoint at step `every` or 2·every (no failure handling: a
     KeyboardInterrupt) and resumed continues with the same steps as the run that was never stopped.
-    In the second run (255 steps with the default dt_max) the growth estimate (`fvcell.growth`)
-    sweeps from step 199 on (the pre-switch drift), and the checkpoint at step 200 falls between
-    two sweeps (age 1, asserted), so the estimate's vector, λ and age must all be restored."""
+    In the second run (243 steps with the default dt_max) the growth estimate (`fvcell.growth`) is
+    live (the pre-switch drift), and the checkpoint at step 202 falls between two of its sweeps
+    (age 2, asserted; at step 200 a sweep was due, age 0), so the estimate's vector, λ and age must
+    all be restored."""
     args = ["run", "--cells", cells, "--t-end", t_end, "--rtol", rtol, "--scheme", scheme, "--quiet",
             "--set", f"checkpoint_every={every}"]
     assert main([*args, "--out", str(tmp_path / "whole")]) == 0
@@ -276,13 +279,13 @@ def test_controller_gives_up_with_a_clear_message():
 
 
 def test_a_collapsing_cell_stops_with_the_step_size_message(tmp_path):
-    """η1 = 0.4 (20 × Table 2): the contracting cell collapses near t ≈ 2.8 (200 cells; 3.03 at 1k, where
-    the FEM reference inverts triangles at the same time). The steps shrink towards zero; the run must
+    """η1 = 0.4 (20 × Table 2): the contracting cell collapses near t ≈ 3.05 (200 cells; 2.8 with P's
+    planes at the boundary; 3.03 at 1k, where the FEM reference inverts triangles at the same time). The steps shrink towards zero; the run must
     stop at DT_MIN with the step and time, not divide by equal times in the period-2 check, and keep
     the series written so far."""
     from fvcell.simulation import RunError
 
-    with pytest.raises(RunError, match=r"check 'step size' failed at step \d+, t = 2\.\d+: the step .* fell below "
+    with pytest.raises(RunError, match=r"check 'step size' failed at step \d+, t = [23]\.\d+: the step .* fell below "
                                        r"DT_MIN = 1e-10") as err:
         run("paper-uniform", cells=200, t_end=4.0, rtol=1e-3, scheme="sbdf2-newton", eta1=0.4, figures=False,
             out=tmp_path / "run")

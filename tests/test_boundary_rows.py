@@ -53,10 +53,11 @@ def test_a_run_moves_its_boundary_with_the_quadratic_rows():
     inner = np.setdiff1d(np.arange(len(v.vertex)), q.vertices)
     assert np.allclose(v.vertex[q.vertices], q.apply(q.weights(mesh.points, mesh.geom.centres), v.beta), rtol=0,
                        atol=1e-14)
-    # inside, P's planes as with the default (P split at the ring: compare away from it)
+    # inside, P's planes as with "plane" (P split at the ring: compare away from it)
     ring = np.flatnonzero(np.abs(np.hypot(*mesh.points.T) - 0.8) < 0.2)
     far = np.setdiff1d(inner, ring)
     assert np.allclose(v.vertex[far], (P @ v.beta)[far], rtol=0, atol=1e-14)
-    plain = initial_stepper(make_setup("paper-uniform", cells=400, dt=1e-3, rtol=0.0, scheme="sbdf2"))
+    plain = initial_stepper(make_setup("paper-uniform", cells=400, dt=1e-3, rtol=0.0, scheme="sbdf2",
+                                       boundary_velocity="plane"))
     plain.step()
     assert not np.allclose(plain.flow(plain.level).vertex[q.vertices], v.vertex[q.vertices], rtol=0, atol=1e-9)

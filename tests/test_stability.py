@@ -296,10 +296,9 @@ def fem(scene, **over):
 
 def test_contraction_eta1_x10_shrinks_and_matches_fem():
     """eta1 = 0.2: the cell shrinks by ~16 % by t = 1 and the mesh compresses uniformly. fvcell (both
-    schemes) within 2.5e-2 of the FEM reference on a mesh of the same size (~300 cells, measured
-    1.8e-2; the same comparison without the strong contraction gives 1.4e-2: this is fvcell's
-    coarse-mesh error, see test_coarse_mesh_300_cells), and the two schemes within 1e-4 of each
-    other (measured 8.4e-5)."""
+    schemes) within 2e-3 of the FEM reference on a mesh of the same size (~300 cells, measured
+    6.8e-4; 1.8e-2 with P's planes at the boundary vertices, whose one-sided error dominates at this
+    size), and the two schemes within 2e-4 of each other (measured 1.2e-4; 8.4e-5 with the planes)."""
     s, err = run(dt=2e-3, t_end=1.0, eta1=0.2)
     assert err is None, err
     st, err = run(scheme="sbdf2-stiff", dt=1e-2, t_end=1.0, eta1=0.2)
@@ -313,7 +312,7 @@ def test_contraction_eta1_x10_shrinks_and_matches_fem():
     print(f"\neta1 x10: area {s['area'][0]:.4f} -> {s['area'][-1]:.4f} (FEM {f['area'][-1]:.4f}); fvcell vs FEM "
           f"{e_fem:.1e}; stiff 1e-2 vs sbdf2 2e-3 {e_st:.1e}; min quality {s['min_quality'].min():.3f}")
     assert s["area"][-1] < 0.9 * s["area"][0]
-    assert e_fem < 2.5e-2 and e_st < 1e-4
+    assert e_fem < 2e-3 and e_st < 2e-4
 
 
 def test_contraction_eta1_x50_collapse_stops_with_a_clear_error(tmp_path):
@@ -349,16 +348,19 @@ def test_contraction_eta1_x50_collapse_stops_with_a_clear_error(tmp_path):
 
 def test_half_disk_start_both_schemes():
     """paper-polarized with the paper's jump (front_width = 0: rho_a jumps from 0 to 1 across x = 0;
-    the scene's default front is smooth): sbdf2 at 2e-3 and sbdf2-stiff at 4e-3
-    stay non-negative (stepper check), stable, and follow sbdf2 at 1e-3: area (measured 7.1e-6 /
-    5.9e-5; bounds 2e-5 / 1e-4) and the centroid's migration to +x (max |x_c - x_c,ref| over the run
-    relative to x_c,ref(T) = 6.0e-3: measured 4.9e-4 / 6.2e-3; bounds 1e-3 / 1.2e-2; was only
-    "moves by more than 1e-3"). sbdf2 at 4e-3 stops at once with a clear negative-concentration error."""
-    ref, err = run("paper-polarized", dt=1e-3, front_width=0.0)
+    the scene's default front is smooth), 600 cells: sbdf2 at 2e-3 and sbdf2-stiff at 4e-3
+    stay non-negative (stepper check), stable, and follow sbdf2 at 1e-3: area (measured 2.0e-5 /
+    8.3e-5; bounds 4e-5 / 1.6e-4) and the centroid's migration to +x (max |x_c - x_c,ref| over the run
+    relative to x_c,ref(T) = 8.3e-3: measured 6.9e-4 / 5.6e-3; bounds 1.5e-3 / 1.2e-2). sbdf2 at 4e-3
+    stops at once with a clear negative-concentration error. (At 300 cells the quadratic boundary rows
+    make these time errors 7.9e-5 / 4.1e-4, against 7.1e-6 / 5.9e-5 with P's planes: there the
+    two-ring stencils reach 0.29 deep, across the periphery ring r = l = 0.8 where β's gradient
+    jumps; at 600 cells 0.17, and both rows give the numbers above to 2 %.)"""
+    ref, err = run("paper-polarized", dt=1e-3, front_width=0.0, cells=600)
     assert err is None, err
-    bounds = {"sbdf2": (2e-5, 1e-3), "sbdf2-stiff": (1e-4, 1.2e-2)}
+    bounds = {"sbdf2": (4e-5, 1.5e-3), "sbdf2-stiff": (1.6e-4, 1.2e-2)}
     for scheme, dt in (("sbdf2", 2e-3), ("sbdf2-stiff", 4e-3)):
-        s, err = run("paper-polarized", scheme=scheme, dt=dt, front_width=0.0)
+        s, err = run("paper-polarized", scheme=scheme, dt=dt, front_width=0.0, cells=600)
         assert err is None, err
         assert_sane(s)
         a = assess(s, ref)
@@ -367,7 +369,7 @@ def test_half_disk_start_both_schemes():
         cx = np.max(np.abs(s["centroid_x"] - np.interp(s["t"], ref["t"], ref["centroid_x"]))) / ref["centroid_x"][-1]
         assert a["stable"] and a["area_error"] < bounds[scheme][0]
         assert ref["centroid_x"][-1] > 5e-3 and cx < bounds[scheme][1]
-    s, err = run("paper-polarized", dt=4e-3, front_width=0.0)
+    s, err = run("paper-polarized", dt=4e-3, front_width=0.0, cells=600)
     print(f"polarized sbdf2 dt=4e-3: {err}")
     assert_clear_error(err)
     assert "check 'positivity' failed" in err and "rho_a = -" in err

@@ -76,7 +76,7 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
     m = Model(load=load, l=0.8)
     delta = np.ones(topo.n_cells) if no_ring else periphery(g.centres, m.l)
     one = np.ones(topo.n_cells)
-    fbal = ForceBalance(mesh, m, delta)
+    fbal = ForceBalance(mesh, m, delta, boundary="plane")
     v = fbal.solve(one, one)
     P = stencil_matrix(topo, fbal.stress.weights(g))
 
