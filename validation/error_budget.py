@@ -20,9 +20,10 @@ Against Ȧ(β_exact at the vertices) = 2 u(1) A_polygon, the relative error spli
 and the polygon itself: 2 u(1) A_polygon against the circle's 2π u(1) (a factor that cancels in
 A(t)/A(0)). Also the velocity error at t = 0 (relative, volume-weighted L2 at the cell centres).
 
-The alternative fvcell offers, `--set boundary_velocity=quadratic` (`fvcell.boundary_rows`): the
-boundary vertices' values from a weighted least-squares quadratic through the cells within two rings
-of the vertex, exact for quadratic fields, in place of P's rows for the vertex motion only. With
+What a run does by default since 2026-12-24, `boundary_velocity=quadratic` (`fvcell.boundary_rows`):
+the boundary vertices' values from a weighted least-squares quadratic through the cells within two
+rings of the vertex, exact for quadratic fields, in place of P's rows for the vertex motion only
+(`--set boundary_velocity=plane` keeps P's rows). With
 --runs, both through whole runs: the largest difference of A(t)/A(0) over t ≤ 1 between fvcell at
 the paper's fixed step τ = 1e-3 (P's rows; the quadratic rows) and the FEM reference at its finest
 level of `validation refine` (16k triangles, τ = 5e-4; taken from results/validation/runs when
@@ -226,7 +227,7 @@ def render(data) -> str:
     lines += ["## Check: no ring (δ ≡ 1, the exact β linear)", "",
               "| load | cells | velocity L2 | dA/dt(0) |", "|---|---|---|---|"]
     lines += [f"| {c['load']} | {c['cells']} | {c['velocity_l2']:.1e} | {c['area_rate']:+.1e} |" for c in checks]
-    head = ("| scene | load | cells | fvcell, P's rows (default) | fvcell, quadratic boundary rows | FEM 5k, τ = 1e-3 | "
+    head = ("| scene | load | cells | fvcell, P's rows (`plane`) | fvcell, quadratic boundary rows (the default) | FEM 5k, τ = 1e-3 | "
             "the 16k level's own error |", "|---|---|---|---|---|---|---|")
 
     def table(rs):
