@@ -3,7 +3,7 @@ figures the README and docs/performance.md quote; not a test.
 
     fvcell run --rtol 0 --dt 2.5e-4 --scheme sbdf2 --every 100000 --out runs/ref-2.5e-4   # the reference
     fvcell run --out runs/default; fvcell run --paper-stepping --out runs/paper
-    python benchmarks/against_reference.py runs/ref-2.5e-4 runs/default runs/paper [--json FILE]
+    python benchmarks/against_reference.py runs/ref-2.5e-4 runs/default runs/paper [--until T] [--json FILE]
 
 Per run (its series.csv): the steps, the time loop's wall time (run.json's wall_seconds), the
 largest relative deviation of the area and of the actin mass from the reference over t (the
@@ -28,8 +28,11 @@ def series(run_dir) -> dict:
     return {k: np.array([float(r[k]) for r in rows]) for k in ("t", "area", "actin_mass")}
 
 
-def errors(run, ref) -> dict:
-    """Largest relative deviations of `run`'s area and actin mass from `ref`'s (dicts of arrays)."""
+def errors(run, ref, until=None) -> dict:
+    """Largest relative deviations of `run`'s area and actin mass from `ref`'s (dicts of arrays), over
+    t ≤ `until` if given."""
+    if until is not None:
+        run = {k: v[run["t"] <= until + 1e-12] for k, v in run.items()}
     t = run["t"]
     out = {}
     for q in ("area", "actin_mass"):
@@ -45,6 +48,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("ref", help="the fine fixed-step run's folder")
     ap.add_argument("runs", nargs="+", help="run folders to compare with it")
+    ap.add_argument("--until", type=float, default=None, help="only t <= UNTIL (default: the whole run)")
     ap.add_argument("--json", help="also write the rows to this file")
     a = ap.parse_args(argv)
     ref = series(a.ref)
@@ -53,7 +57,7 @@ def main(argv=None) -> int:
     for d in a.runs:
         info = json.loads((Path(d) / "run.json").read_text())
         s = series(d)
-        rows.append(dict(run=d, steps=len(s["t"]) - 1, wall=info.get("wall_seconds"), **errors(s, ref)))
+        rows.append(dict(run=d, steps=len(s["t"]) - 1, wall=info.get("wall_seconds"), **errors(s, ref, a.until)))
     for r in rows:
         if r.get("reference"):
             print(f"{r['run']}: reference, {r['steps']} steps, area peak at t = {r['peak'][0]:.4f}")
