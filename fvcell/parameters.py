@@ -211,8 +211,9 @@ class Numerics:
     boundary_velocity: how the boundary vertices, which the area follows, get their velocity from
     the cell-centred β: "quadratic" (default: a weighted least-squares quadratic through two cell
     rings, `fvcell.boundary_rows`; 2.5–10 times smaller area errors than the plane on the uniform
-    scene, 2× on the polarized one, docs/validation.md) or "plane" (P's one-sided weighted
-    least-squares plane, as every interior vertex; the default before issue 33).
+    scene, and on the polarized one over t ≤ 2, but not at T = 4 from 10k cells on,
+    docs/validation.md) or "plane" (P's one-sided weighted least-squares plane, as every interior
+    vertex; the default before issue 33).
     """
 
     dt: float = 1e-3
