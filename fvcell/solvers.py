@@ -1,8 +1,9 @@
 """FiPy `Solver`s for fvcell's two kinds of system; any FiPy solver can stand in for comparison.
 
 - `JacobiBiCGSTAB`: transport, (c0 V/τ − K + …) ρ = b. The mass term dominates the diagonal at the
-  paper's τ, so Jacobi-preconditioned BiCGSTAB from FiPy's initial guess (the variable's value)
-  converges in a few dozen mat-vecs (4 ms at 5k cells against 40–70 ms for a sparse LU of this
+  paper's τ, so Jacobi-preconditioned BiCGSTAB, started from the minimal-residual combination of
+  FiPy's initial guess (the variable's value) and the solver's last solutions, converges in a few
+  dozen mat-vecs (4 ms at 5k cells against 40–70 ms for a sparse LU of this
   13-entries-a-row operator) to its tolerance (TRANSPORT_RTOL, or tied to an adaptive run's rtol by
   `solve_tolerances`); it falls back to LU if it does not get there. The
   solution is then balanced (`balance`): the sum of the equations over all cells, the discrete
@@ -70,6 +71,12 @@ TRANSPORT_PER_RTOL = 1e-6
 # last 5 and 2e-12 over the last 8: at 5 most solves start below RTOL, and each further solution
 # costs one matvec a step.
 KEEP = 5
+# The transport's warm start (`jacobi_bicgstab`'s `kept`, issue 31): the minimal-residual
+# combination of the extrapolated guess and the last TRANSPORT_KEEP solutions. Measured on the
+# paper's scene at τ = 1e-3 (after 10 steps): the initial residual falls from 1e-6 (myosin) and
+# 5e-5 (actin) to ~1e-8, and the BiCGSTAB iterations a solve from 6.6 / 7.3 (myosin / actin) to
+# 2.1 / 2.4 at 5k cells, 15.3 / 23.3 to 6.0 / 6.7 at 20k and 39.1 / 56.6 to 17.8 / 20.4 at 100k.
+TRANSPORT_KEEP = 5
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
 
@@ -167,11 +174,13 @@ def balance(x, residual_sum, column_sum):
     return x + residual_sum / column_sum if column_sum != 0.0 else x
 
 
-def jacobi_bicgstab(A, b, rtol, what="transport", x0=None, rank_one=None):
-    """Jacobi-BiCGSTAB on the sparse A from x0 (default, or not finite: the Jacobi guess D⁻¹b);
-    sparse LU if it does not reach `rtol`. rank_one = (a, w): the system is (A + a wᵀ) x = b, the
-    rank-one part applied in the mat-vec (one inner product) and in the Jacobi diagonal
-    diag(A) + a∘w; its LU fallback is Sherman–Morrison around A's factor. Returns (x, used_lu)."""
+def jacobi_bicgstab(A, b, rtol, what="transport", x0=None, rank_one=None, kept=()):
+    """Jacobi-BiCGSTAB on the sparse A from x0 (default, or not finite: the Jacobi guess D⁻¹b), or,
+    given `kept` (earlier solutions of the same sequence of systems, most recent first), from the
+    minimal-residual combination of x0 and them (`projected_start`); sparse LU if it does not reach
+    `rtol`. rank_one = (a, w): the system is (A + a wᵀ) x = b, the rank-one part applied in the
+    mat-vec (one inner product) and in the Jacobi diagonal diag(A) + a∘w; its LU fallback is
+    Sherman–Morrison around A's factor. Returns (x, used_lu)."""
     d = A.diagonal()
     op = A
     if rank_one is not None:
@@ -182,6 +191,10 @@ def jacobi_bicgstab(A, b, rtol, what="transport", x0=None, rank_one=None):
     M = spla.LinearOperator(A.shape, matvec=lambda v: dinv * v, dtype=float)
     if x0 is None or np.shape(x0) != b.shape or not np.all(np.isfinite(x0)):
         x0 = dinv * b
+    kept = [k for k in kept if np.shape(k) == b.shape]
+    if kept:
+        x0, _ = projected_start(op.matvec if rank_one is not None else A.dot, b, [x0, *kept],
+                                rtol * np.linalg.norm(b))
     x, info = spla.bicgstab(op, b, x0=x0, rtol=rtol, atol=0.0, M=M, maxiter=500)
     used_lu = info != 0 or not np.all(np.isfinite(x))
     if used_lu:
@@ -198,11 +211,28 @@ def jacobi_bicgstab(A, b, rtol, what="transport", x0=None, rank_one=None):
     return x, used_lu
 
 
-class JacobiBiCGSTAB(_FvSolver):
+class _KeepsSolutions(_FvSolver):
+    """A transport solver's state: its last TRANSPORT_KEEP solutions (most recent first), the warm
+    start's span (`jacobi_bicgstab`'s `kept`); `reset()` drops them (checkpoints: a reset solver and
+    a fresh one give bitwise-identical results)."""
+
+    def __init__(self, tolerance=TRANSPORT_RTOL):
+        super().__init__(tolerance=tolerance)
+        self.kept = []
+
+    def reset(self):
+        self.kept = []
+
+    def _remember(self, x):
+        self.kept = [x.copy()] + self.kept[:TRANSPORT_KEEP - 1]
+        return x
+
+
+class JacobiBiCGSTAB(_KeepsSolutions):
     """Jacobi-preconditioned BiCGSTAB to relative residual `tolerance` (default TRANSPORT_RTOL) from
-    the variable's value (FiPy's initial guess; `transport.Transport` sets it to the extrapolated new
-    level, so a step depends on the history only), balanced (`balance`), with a sparse-LU fallback;
-    `fallbacks` counts the solves that needed it."""
+    the minimal-residual combination of the variable's value (FiPy's initial guess; `transport.
+    Transport` sets it to the extrapolated new level) and the solver's last solutions, balanced
+    (`balance`), with a sparse-LU fallback; `fallbacks` counts the solves that needed it."""
 
     def __init__(self, tolerance=TRANSPORT_RTOL, name="transport"):
         super().__init__(tolerance=tolerance)
@@ -210,19 +240,18 @@ class JacobiBiCGSTAB(_FvSolver):
 
     def _solve_(self, L, x, b):
         b = np.asarray(b, float)
-        x, lu = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=np.asarray(x, float))
+        x, lu = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=np.asarray(x, float), kept=self.kept)
         self.fallbacks += lu
-        return balance(x, b.sum() - (L @ x).sum(), L.sum())
+        return self._remember(balance(x, b.sum() - (L @ x).sum(), L.sum()))
 
 
-class RankOneBiCGSTAB(_FvSolver):
+class RankOneBiCGSTAB(_KeepsSolutions):
     """Solve (S + a wᵀ) x = b, S the sparse matrix FiPy assembled and (a, w) the rank-one part of
     `coupling` (a `terms.NonlocalCouplingTerm` in the equation), by one Jacobi-BiCGSTAB with the
-    rank-one part in the mat-vec (`jacobi_bicgstab`), from the variable's value (FiPy's initial
-    guess), then balanced for the whole operator (`balance`). One Krylov solve where Sherman–Morrison
-    takes two (S y = b and S z = a): measured on the paper's adaptive run, 7–33 iterations and
-    2.9–11 ms against 8–30 ms for the pair, results 2e-11 apart at TRANSPORT_RTOL. Nothing is kept
-    across solves."""
+    rank-one part in the mat-vec (`jacobi_bicgstab`), from the same warm start as `JacobiBiCGSTAB`,
+    then balanced for the whole operator (`balance`). One Krylov solve where Sherman–Morrison takes
+    two (S y = b and S z = a): measured on the paper's adaptive run, 7–33 iterations and 2.9–11 ms
+    against 8–30 ms for the pair, results 2e-11 apart at TRANSPORT_RTOL."""
 
     def __init__(self, coupling, tolerance=TRANSPORT_RTOL, name="actin (implicit reaction)"):
         super().__init__(tolerance=tolerance)
@@ -232,9 +261,10 @@ class RankOneBiCGSTAB(_FvSolver):
     def _solve_(self, L, x, b):
         a, w = self.coupling.state["rank_one"]
         b = np.asarray(b, float)
-        x, lu = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=np.asarray(x, float), rank_one=(a, w))
+        x, lu = jacobi_bicgstab(L, b, self.tolerance, self.name, x0=np.asarray(x, float), rank_one=(a, w),
+                                kept=self.kept)
         self.fallbacks += lu
-        return balance(x, b.sum() - (L @ x).sum() - a.sum() * (w @ x), L.sum() + a.sum() * w.sum())
+        return self._remember(balance(x, b.sum() - (L @ x).sum() - a.sum() * (w @ x), L.sum() + a.sum() * w.sum()))
 
 
 def _add_to_diagonal(A, rows, value):
@@ -249,6 +279,47 @@ def _add_to_diagonal(A, rows, value):
         data[pos] += value
         return sp.csr_matrix((data, A.indices, A.indptr), shape=A.shape)
     return A + sp.csr_matrix((np.full(len(rows), value), (rows, rows)), shape=A.shape)
+
+
+def projected_start(apply, b, xs, thr):
+    """Warm start for A x = b (A given by `apply`): x0 = D c minimising ‖b − A D c‖₂ over the span of
+    the vectors xs (most recent first). D holds them as backward differences (x¹, x¹ − x², x¹ − 2x²
+    + x³, …): graded in size (~1, τ, τ², … of the solution's change), so the coefficients stay O(1)
+    and D c loses no digits to cancellation, which a combination of the vectors themselves would.
+    A D is orthonormalised column by column (modified Gram–Schmidt, twice), and columns are added
+    only while the residual is above 0.5 thr, so a column that the first vectors already meet
+    costs one matvec. Returns (x0, its residual b − A x0 as the projections left it: equal to the
+    true one to round-off; zero and b if xs holds no direction)."""
+    diffs = list(xs)
+    r = b.copy()
+    Q, basis, R, z = [], [], np.zeros((len(xs), len(xs))), []
+    for i in range(len(xs)):
+        d = diffs[0]
+        diffs = [a - c for a, c in zip(diffs, diffs[1:])]  # the next order of differences
+        w = apply(d)
+        w0 = np.linalg.norm(w)
+        h = np.zeros(len(Q))
+        for _ in range(2):
+            for m, q in enumerate(Q):
+                a = q @ w
+                w = w - a * q
+                h[m] += a
+        nw = np.linalg.norm(w)
+        if not nw > 1e-13 * w0:  # no new direction (the vectors are dependent)
+            continue
+        n = len(Q)
+        R[:n, n], R[n, n] = h, nw
+        Q.append(w / nw)
+        basis.append(d)
+        z.append(Q[-1] @ r)
+        r = r - z[-1] * Q[-1]
+        if np.linalg.norm(r) <= 0.5 * thr:
+            break
+    if not Q:
+        return np.zeros_like(b), r
+    n = len(Q)
+    c = np.linalg.solve(R[:n, :n], np.array(z))  # upper triangular, n <= len(xs)
+    return np.column_stack(basis) @ c, r
 
 
 def _block_gmres(apply, prec, B, X0, thr, maxit, R0=None):
@@ -372,52 +443,18 @@ class KeptFactorKrylov(_FvSolver):
         return X, its
 
     def _start(self, apply, rhs, kind, thr):
-        """Warm start, per column j: x = D c minimising ‖rhs_j − L̂ D c‖₂ over the span of the last
-        KEEP solutions of this kind (none kept: zero). D holds them as backward differences
-        (x¹, x¹ − x², x¹ − 2x² + x³, …, most recent first): graded in size (~1, τ, τ², … of the
-        solution's change), so the coefficients stay O(1) and D c loses no digits to cancellation,
-        which a combination of the solutions themselves would (theirs reach 1e9 along the small
-        directions). L̂ D is orthonormalised column by column (modified Gram–Schmidt, twice), and
-        columns are added only while the residual is above 0.5 thr_j, so a column that the last
-        solution already meets costs one matvec. Contains the polynomial extrapolation through
-        the same solutions at any step sizes (adaptive runs), so it never starts worse than that.
-        Returns (X0, its residual rhs − L̂ X0, as the projections left it: equal to the true one to
-        round-off, ~1e-12 relative here; the caller's true residual of the result decides)."""
+        """Warm start, per column j: `projected_start` over the last KEEP solutions of this kind
+        (none kept: zero). It contains the polynomial extrapolation through the same solutions at
+        any step sizes (adaptive runs), so it never starts worse than that; why differences and
+        not the solutions themselves: theirs reach 1e9 along the small directions. Returns (X0, its
+        residual rhs − L̂ X0, as the projections left it: equal to the true one to round-off, ~1e-12
+        relative here; the caller's true residual of the result decides)."""
         k, xs = self._x0 if self._x0 is not None else (None, [])
         X0, R0 = np.zeros_like(rhs), rhs.copy()
         if k != kind or not xs or xs[0].shape != rhs.shape:
             return X0, R0
         for j in range(rhs.shape[1]):
-            diffs = [x[:, j] for x in xs]
-            r = rhs[:, j].copy()
-            Q, basis, R, z = [], [], np.zeros((len(xs), len(xs))), []
-            for i in range(len(xs)):
-                d = diffs[0]
-                diffs = [a - b for a, b in zip(diffs, diffs[1:])]  # the next order of differences
-                w = apply(d)
-                w0 = np.linalg.norm(w)
-                h = np.zeros(len(Q))
-                for _ in range(2):
-                    for m, q in enumerate(Q):
-                        a = q @ w
-                        w = w - a * q
-                        h[m] += a
-                nw = np.linalg.norm(w)
-                if not nw > 1e-13 * w0:  # no new direction (the kept solutions are dependent)
-                    continue
-                n = len(Q)
-                R[:n, n], R[n, n] = h, nw
-                Q.append(w / nw)
-                basis.append(d)
-                z.append(Q[-1] @ r)
-                r = r - z[-1] * Q[-1]
-                if np.linalg.norm(r) <= 0.5 * thr[j]:
-                    break
-            if Q:
-                n = len(Q)
-                c = np.linalg.solve(R[:n, :n], np.array(z))  # upper triangular, n <= KEEP
-                X0[:, j] = np.column_stack(basis) @ c
-            R0[:, j] = r
+            X0[:, j], R0[:, j] = projected_start(apply, rhs[:, j], [x[:, j] for x in xs], thr[j])
         return X0, R0
 
     def _remember(self, X, kind):

@@ -262,9 +262,10 @@ class Stepper:
             self.mesh.set_geometry(lev.points, lev.geom)
 
     def reset_solvers(self):
-        """Drop what the flow's solver keeps across steps (the viscous factor and warm start), so
-        the steps after a checkpoint are the same whether the run goes on or is resumed from it.
-        (The transport's solvers keep nothing: their guess is the variable's value, set from the
-        history.)"""
+        """Drop what the solvers keep across steps (the viscous factor and warm start, the
+        transport's last solutions), so the steps after a checkpoint are the same whether the run
+        goes on or is resumed from it."""
         if hasattr(self.flow, "reset"):
             self.flow.reset()
+        if self.transport is not None:
+            self.transport.reset()

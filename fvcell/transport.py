@@ -92,6 +92,11 @@ class Transport:
             self.actin_solver = JacobiBiCGSTAB(rtol, name="transport")
         self.actin = self.mass_a == right
 
+    def reset(self):
+        """Drop what the solvers keep across steps (their last solutions, the warm start's span)."""
+        self.myosin_solver.reset()
+        self.actin_solver.reset()
+
     def guess(self, scheme, masses) -> np.ndarray:
         """The solves' initial guess (FiPy's: the variable's value): the cell masses extrapolated to
         t^{n+1} over the new volumes, ((1+ω) Mⁿ − ω Mⁿ⁻¹)/V^{n+1}, ω = τ_n/τ_{n−1} read off the mass

@@ -433,7 +433,7 @@ def test_the_shape_check_names_the_cell_and_the_bound():
 def test_the_transport_solve_check_names_itself(monkeypatch):
     from fvcell import solvers
 
-    def broken(A, b, rtol, what="transport", x0=None, rank_one=None):
+    def broken(A, b, rtol, what="transport", x0=None, rank_one=None, kept=()):
         raise solvers.SolveError(f"{what} solve failed (BiCGSTAB info -10, then LU: singular matrix)")
 
     monkeypatch.setattr(solvers, "jacobi_bicgstab", broken)

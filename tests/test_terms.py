@@ -10,6 +10,7 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from fipy import CellVariable, DiffusionTerm, ImplicitSourceTerm
 from fipy.solvers.scipy import LinearLUSolver
 
@@ -248,3 +249,31 @@ def test_viscous_solver_keeps_its_factor_and_removes_rigid_modes():
         pts = pts + 1e-3 * v.vertex
         mesh.set_geometry(pts, geometry(mesh.topo, pts))
     assert bal.solver.stats == {"factorisations": 1, "reused": 3}
+
+
+def test_projected_start_is_exact_for_solutions_polynomial_in_time():
+    """`solvers.projected_start` (the warm start of both kinds of solve): for A x(t) = b(t) with
+    b cubic in t, x(t) is cubic too, so the span of x at four earlier times holds the next
+    solution; the minimal-residual start from them (with the last solution, as the transport passes
+    its guess, first) meets it to round-off (measured 9e-16 relative residual) where the last
+    solution alone is 0.12 off, and it never starts worse than that guess."""
+    from fvcell.solvers import projected_start
+
+    n = 400
+    rng = np.random.default_rng(4)
+    A = (sp.diags(2.0 + rng.random(n)) + sp.diags(-0.4 * np.ones(n - 1), 1)
+         + sp.diags(-0.55 * np.ones(n - 1), -1)).tocsr()          # non-symmetric, like advection
+    B = rng.standard_normal((n, 4))
+    b = lambda t: B @ np.array([1.0, t, t * t, t ** 3])
+    xs = [spla.spsolve(A.tocsc(), b(t)) for t in (0.4, 0.3, 0.2, 0.1)]   # most recent first
+    target = b(0.5)
+    want = spla.spsolve(A.tocsc(), target)
+    x0, r = projected_start(A.dot, target, [xs[0], *xs], 0.0)
+    rel = lambda x: np.linalg.norm(target - A @ x) / np.linalg.norm(target)
+    print(f"\nrelative residual: projected {rel(x0):.1e}, last solution {rel(xs[0]):.1e}")
+    assert rel(x0) <= 1e-12 < 1e-2 < rel(xs[0])
+    assert np.abs(x0 - want).max() <= 1e-11 * np.abs(want).max()
+    assert np.linalg.norm(r - (target - A @ x0)) <= 1e-12 * np.linalg.norm(target)
+    # three earlier solutions do not span a cubic: the start is no longer exact, but no worse
+    x3, _ = projected_start(A.dot, target, xs[:3], 0.0)
+    assert 1e-10 < rel(x3) <= rel(xs[0])

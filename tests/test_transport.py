@@ -293,3 +293,47 @@ def test_loose_solves_are_balanced_to_round_off(kind):
         err = abs(lhs - rhs) / (1.5 * (V @ rho_n) / dt)
     print(f"\n{kind}: balance error {err:.1e} relative at BiCGSTAB tolerance 1e-6")
     assert err <= 1e-13
+
+
+def test_transport_solves_start_from_their_kept_solutions(monkeypatch):
+    """The run's transport solvers (`solvers.JacobiBiCGSTAB`, `Transport`) keep their last
+    TRANSPORT_KEEP solutions and start BiCGSTAB from the minimal-residual combination of them and
+    the extrapolated guess: on the paper's scene at 2k cells and τ = 1e-3 (2-SBDF), steps 8–16 take
+    3.0 BiCGSTAB iterations a solve against 6.2 from the guess alone (measured), and the solutions
+    agree to what the solve's tolerance allows (relative residual 1e-12 times the condition number;
+    measured 8e-11 apart in ρ)."""
+    import scipy.sparse.linalg as spla
+
+    from fvcell import solvers
+    from fvcell.simulation import initial_stepper, make_setup
+
+    real = spla.bicgstab
+
+    def run(keep):
+        iterations = []
+
+        def counted(*a, **k):
+            n = [0]
+            out = real(*a, callback=lambda xk: n.__setitem__(0, n[0] + 1), **k)
+            iterations.append(n[0])
+            return out
+
+        monkeypatch.setattr(spla, "bicgstab", counted)
+        if not keep:
+            monkeypatch.setattr(solvers._KeepsSolutions, "_remember", lambda self, x: x)
+        st = initial_stepper(make_setup("paper-uniform", cells=2000, dt=1e-3, rtol=0.0, scheme="sbdf2"))
+        for i in range(16):
+            if i == 8:
+                iterations.clear()
+            st.step()
+        monkeypatch.undo()
+        kept = [len(s.kept) for s in (st.transport.myosin_solver, st.transport.actin_solver)]
+        return np.mean(iterations), st.level, kept
+
+    warm, lev, kept = run(True)
+    cold, lev0, kept0 = run(False)
+    diff = max(np.abs(a - b).max() / np.abs(b).max() for a, b in ((lev.rho_a, lev0.rho_a), (lev.rho_m, lev0.rho_m)))
+    print(f"\nBiCGSTAB iterations a solve: {warm:.1f} warm, {cold:.1f} from the guess; ρ apart {diff:.1e}")
+    assert kept == [solvers.TRANSPORT_KEEP] * 2 and kept0 == [0, 0]
+    assert warm <= 0.6 * cold
+    assert diff <= 1e-9
