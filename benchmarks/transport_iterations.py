@@ -1,13 +1,14 @@
 """BiCGSTAB iterations a transport solve, with the warm start over the kept solutions and without it
 (`solvers.jacobi_bicgstab`'s `kept`); not a test.
 
-    python benchmarks/transport_iterations.py [--cells 5000 20000 100000] [--t-end 0.01] [--adaptive]
-        [--out results/benchmarks/transport_iterations.json]
+    python benchmarks/transport_iterations.py [--cells 5000 20000 100000] [--t-end 0.03] [--skip 10]
+        [--adaptive] [--out results/benchmarks/transport_iterations.json]
 
 Per size, two runs of the paper's scene through `fvcell.run`: as the code stands, and with `kept`
 forced empty (the start is then FiPy's initial guess, the extrapolated level, as before b2a41bd).
-Default: the paper's fixed step (τ = 1e-3, 2-SBDF) to t = 0.01, that is 10 steps; `--adaptive` runs
-`fvcell run`'s defaults (error-controlled steps) instead. Counts every BiCGSTAB iteration (scipy's
+Default: the paper's fixed step (τ = 1e-3, 2-SBDF) to t = 0.03, that is 30 steps, of which the first
+`--skip` (10) are not counted (the warm start has fewer than five solutions to keep at first);
+`--adaptive` runs `fvcell run`'s defaults (error-controlled steps, to the scene's T) instead. Counts every BiCGSTAB iteration (scipy's
 callback) per system: myosin and actin (the solves under `transport.Transport`'s two steps) and the
 growth bound's sweeps ("growth-rate estimate", which keep nothing). Iteration counts do not depend on the machine's speed.
 """
@@ -25,8 +26,9 @@ from fvcell import solvers, transport
 OUT = Path(__file__).resolve().parents[1] / "results" / "benchmarks" / "transport_iterations.json"
 
 
-def count(cells: int, t_end: float | None, adaptive: bool, warm: bool) -> dict:
-    """{system: mean iterations a solve, solves} of one run (`warm`: the kept solutions used)."""
+def count(cells: int, t_end: float | None, adaptive: bool, warm: bool, skip: int) -> dict:
+    """{system: mean iterations a solve, solves} of one run (`warm`: the kept solutions used) over
+    the solves after each system's first `skip`."""
     its = collections.defaultdict(list)
     bicgstab, jacobi_bicgstab = solvers.spla.bicgstab, solvers.jacobi_bicgstab
     what, stage = [None], [None]
@@ -63,27 +65,30 @@ def count(cells: int, t_end: float | None, adaptive: bool, warm: bool) -> dict:
         solvers.spla.bicgstab, solvers.jacobi_bicgstab = bicgstab, jacobi_bicgstab
         for k, f in steps.items():
             setattr(transport.Transport, k, f)
+    its = {k: v[skip:] for k, v in its.items() if len(v) > skip}
     return {k: {"solves": len(v), "mean_iterations": sum(v) / len(v)} for k, v in its.items()}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cells", type=int, nargs="+", default=[5000, 20000, 100000])
-    ap.add_argument("--t-end", type=float, default=None, help="end time (default 0.01; --adaptive: the scene's)")
+    ap.add_argument("--t-end", type=float, default=None, help="end time (default 0.03; --adaptive: the scene's)")
+    ap.add_argument("--skip", type=int, default=10, help="solves of each system not counted at the start")
     ap.add_argument("--adaptive", action="store_true", help="fvcell run's default error-controlled steps")
     ap.add_argument("--out", type=Path, default=OUT)
     a = ap.parse_args(argv)
-    t_end = a.t_end if a.t_end is not None or a.adaptive else 0.01
+    t_end = a.t_end if a.t_end is not None or a.adaptive else 0.03
     rows = []
     for n in a.cells:
-        row = {"cells": n, "warm": count(n, t_end, a.adaptive, True), "guess_only": count(n, t_end, a.adaptive, False)}
+        row = {"cells": n, "warm": count(n, t_end, a.adaptive, True, a.skip),
+               "guess_only": count(n, t_end, a.adaptive, False, a.skip)}
         rows.append(row)
         print(f"{n:>7} cells: " + "; ".join(
             f"{k}: {row['guess_only'][k]['mean_iterations']:.2f} -> {row['warm'][k]['mean_iterations']:.2f}"
             for k in row["warm"]), flush=True)
     out = {"command": "python benchmarks/transport_iterations.py " + " ".join(sys.argv[1:] if argv is None else argv), "rows": rows,
            "stepping": "adaptive (fvcell run's defaults)" if a.adaptive else "fixed tau = 1e-3, sbdf2",
-           "t_end": t_end}
+           "t_end": t_end, "skipped_solves": a.skip}
     try:
         from validation.docs import code_version
         out["commit"] = code_version()

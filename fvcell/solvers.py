@@ -73,9 +73,10 @@ TRANSPORT_PER_RTOL = 1e-6
 KEEP = 5
 # The transport's warm start (`jacobi_bicgstab`'s `kept`, issue 31): the minimal-residual
 # combination of the extrapolated guess and the last TRANSPORT_KEEP solutions. Measured on the
-# paper's scene at τ = 1e-3 (after 10 steps): the initial residual falls from 1e-6 (myosin) and
-# 5e-5 (actin) to ~1e-8, and the BiCGSTAB iterations a solve from 6.6 / 7.3 (myosin / actin) to
-# 2.1 / 2.4 at 5k cells, 15.3 / 23.3 to 6.0 / 6.7 at 20k and 39.1 / 56.6 to 17.8 / 20.4 at 100k.
+# paper's scene at τ = 1e-3, steps 11-30 (benchmarks/transport_iterations.py), the BiCGSTAB
+# iterations a solve fall from 7.0 / 9.7 (myosin / actin) to 2.7 / 2.9 at 5k cells, from
+# 15.2 / 22.3 to 5.4 / 5.8 at 20k and from 37.4 / 50.7 to 12.9 / 14.4 at 100k; on `fvcell run`'s
+# default adaptive run from 7.2 / 8.5 to 1.0 / 1.2.
 TRANSPORT_KEEP = 5
 LU_OPTIONS = dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.1, options=dict(SymmetricMode=True))
 
