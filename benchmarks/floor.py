@@ -40,6 +40,8 @@ import sys
 import time
 from pathlib import Path
 
+from stamped import write_json
+
 OUT = Path(__file__).resolve().parents[1] / "results" / "benchmarks" / "floor.json"
 
 
@@ -155,13 +157,7 @@ def main(argv=None) -> int:
            "python": platform.python_version(), "load_average": os.getloadavg(),
            "blas_threads": {k: os.environ.get(k, "") for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
            "rows": rows, "growth_per_doubling": growth}
-    try:
-        from validation.docs import code_version
-        out["commit"] = code_version()
-    except Exception:   # run from a tree without the validation package
-        pass
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(out, indent=1))
+    write_json(out, a.out)
     print("growth per doubling:", ", ".join(f"{x:.2f}" for x in growth), f"; written to {a.out}")
     return 0
 

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import argparse
 import collections
-import json
 import sys
 from pathlib import Path
 
 import fvcell
 from fvcell import solvers, transport
+from stamped import write_json
 
 OUT = Path(__file__).resolve().parents[1] / "results" / "benchmarks" / "transport_iterations.json"
 
@@ -89,13 +89,7 @@ def main(argv=None) -> int:
     out = {"command": "python benchmarks/transport_iterations.py " + " ".join(sys.argv[1:] if argv is None else argv), "rows": rows,
            "stepping": "adaptive (fvcell run's defaults)" if a.adaptive else "fixed tau = 1e-3, sbdf2",
            "t_end": t_end, "skipped_solves": a.skip}
-    try:
-        from validation.docs import code_version
-        out["commit"] = code_version()
-    except Exception:   # run from a tree without the validation package
-        pass
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text(json.dumps(out, indent=1))
+    write_json(out, a.out)
     print(f"written to {a.out}")
     return 0
 
