@@ -71,7 +71,7 @@ class Transport:
         self.gamma_m = np.ones(mesh.numberOfFaces)  # Γm per face, updated in place each step
         self.mass_m = LagrangianTransientTerm(var=self.rho_m)
         self.myosin = self.mass_m == ConsistentDiffusionTerm(coeff=self.gamma_m, var=self.rho_m)
-        self.myosin_solver = JacobiBiCGSTAB(rtol, name="transport")
+        self.myosin_solver = JacobiBiCGSTAB(rtol, name="myosin")
         self.mass_a = LagrangianTransientTerm(var=self.rho_a)
         right = ConsistentDiffusionTerm(coeff=model.d, var=self.rho_a)
         self.explicit = self.coupling = None
@@ -89,7 +89,7 @@ class Transport:
         else:
             self.explicit = ExplicitReactionTerm(var=self.rho_a)
             right = right + self.explicit
-            self.actin_solver = JacobiBiCGSTAB(rtol, name="transport")
+            self.actin_solver = JacobiBiCGSTAB(rtol, name="actin")
         self.actin = self.mass_a == right
 
     def reset(self):

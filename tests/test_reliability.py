@@ -430,17 +430,24 @@ def test_the_shape_check_names_the_cell_and_the_bound():
         f": cell {cell} is badly shaped: quality 0.04" in msg and "below the bound 0.05" in msg, msg
 
 
-def test_the_transport_solve_check_names_itself(monkeypatch):
+@pytest.mark.parametrize("scheme, species, name", [("sbdf2-newton", "myosin", "myosin"),
+                                                   ("sbdf2-newton", "actin", "actin (implicit reaction)"),
+                                                   ("sbdf2", "actin", "actin")])
+def test_the_transport_solve_check_names_itself_and_the_species(monkeypatch, scheme, species, name):
     from fvcell import solvers
 
+    real = solvers.jacobi_bicgstab
+
     def broken(A, b, rtol, what="transport", x0=None, rank_one=None, kept=()):
+        if not what.startswith(species):
+            return real(A, b, rtol, what, x0=x0, rank_one=rank_one, kept=kept)
         raise solvers.SolveError(f"{what} solve failed (BiCGSTAB info -10, then LU: singular matrix)")
 
     monkeypatch.setattr(solvers, "jacobi_bicgstab", broken)
     with pytest.raises(fvcell.RunError) as err:
-        fvcell.run("paper-uniform", cells=300, t_end=0.003, dt=1e-3, rtol=0, figures=False)
+        fvcell.run("paper-uniform", cells=300, t_end=0.003, dt=1e-3, rtol=0, scheme=scheme, figures=False)
     msg = str(err.value)
-    assert "check 'transport solve' failed at step 1, t = 0.001: transport solve failed (BiCGSTAB info -10" in msg, msg
+    assert f"check 'transport solve' failed at step 1, t = 0.001: {name} solve failed (BiCGSTAB info -10" in msg, msg
 
 
 def test_a_non_finite_velocity_is_named_and_not_retried(monkeypatch):
