@@ -2,6 +2,7 @@
 solution (issue 33).
 
     python -m validation error-budget [--sizes 1000 2000 5000 10000 20000] [--out docs/validation]
+        [--runs CELLS...] [--spread CELLS...] [--reuse-runs docs/validation/error-budget.json]
 
 For uniform ρa = ρm = 1 on the unit disk (ξ = 0) the force balance has the exact radial solution
 β = u(r) e_r of `analytic.radial_velocity` (linear inside the ring r = l, A r + B/r outside, a kink
@@ -18,7 +19,10 @@ Against Ȧ(β_exact at the vertices) = 2 u(1) A_polygon, the relative error spli
   δ ≡ 1 (no ring) the exact β is linear and the discrete one equals it to round-off (reported), so
   this share is the active stress's jump at r = l;
 and the polygon itself: 2 u(1) A_polygon against the circle's 2π u(1) (a factor that cancels in
-A(t)/A(0)). Also the velocity error at t = 0 (relative, volume-weighted L2 at the cell centres).
+A(t)/A(0)). Also the velocity error at t = 0 (relative, volume-weighted L2 at the cell centres),
+beside the FEM reference's on its own mesh of the same size (`fem_velocity_l2`) and fvcell's with the
+ring's vertices moved to the radius at which the ring polygon holds the disk's area
+(`ring_at_area_radius`, a what-if).
 
 What a run does by default since 2026-12-24, `boundary_velocity=quadratic` (`fvcell.boundary_rows`):
 the boundary vertices' values from a weighted least-squares quadratic through the cells within two
@@ -31,7 +35,8 @@ that run is there, else run and kept there), for both scenes and both loads. Wit
 polarized scene at several sizes close together: its front (width 0.02, under-resolved below ~50k
 cells) meets each mesh differently, so the error at one size is partly chance; the spread and the
 median over the sizes say what a single mesh cannot. Writes error-budget.md and error-budget.json
-to --out.
+to --out. --reuse-runs computes the t = 0 part again and keeps a saved JSON's whole runs (minutes
+against ~40 min), naming the command and code version they came from.
 """
 from __future__ import annotations
 
@@ -54,6 +59,9 @@ def add_arguments(p):
     p.add_argument("--spread", type=int, nargs="*", default=None, metavar="CELLS",
                    help="also the polarized scene's whole runs at these sizes (close together: the spread over meshes)")
     p.add_argument("--workers", type=int, default=2, help="processes for the runs (default 2)")
+    p.add_argument("--reuse-runs", type=Path, default=None, metavar="JSON",
+                   help="compute the t = 0 budget again, and take the whole runs (--runs, --spread) from this saved "
+                        "error-budget.json with their own command and code version")
     p.add_argument("--render", type=Path, default=None, metavar="JSON",
                    help="only write the report again from a saved error-budget.json (no computing)")
 
@@ -105,14 +113,72 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
         return V
 
     vq = ForceBalance(mesh, m, delta, boundary="quadratic").solve(one, one)   # the run's own option
-    l2 = float(np.sqrt(np.sum(g.volumes[:, None] * (v.beta - bc) ** 2) / np.sum(g.volumes[:, None] * bc ** 2)))
-    return {"cells": int(topo.n_cells), "load": load, "no_ring": no_ring, "velocity_l2": l2,
+    l2 = centre_l2(g.volumes, v.beta, bc)
+    # (the boundary rows change the vertex values only: the cell-centre error is the same with them)
+    out = {} if no_ring else {"fem_velocity_l2": fem_velocity_l2(cells, m, exact),
+                              **ring_at_area_radius(d, topo, m)}
+    return {"cells": int(topo.n_cells), "load": load, "no_ring": no_ring, "velocity_l2": l2, **out,
             "area_rate": (rate(v.vertex) - r_exact) / r_exact,
             "reconstruction": (rate(P @ bc) - r_exact) / r_exact,
             "solve": rate(P @ (v.beta - bc)) / r_exact,
             "polygon_vs_circle": (r_exact - 2 * np.pi * u1) / (2 * np.pi * u1),
             "quadratic_area_rate": (rate(vq.vertex) - r_exact) / r_exact,
             "quadratic_reconstruction": (rate(quadratic(P @ bc, bc)) - r_exact) / r_exact}
+
+
+def centre_l2(volumes, beta, exact) -> float:
+    """Relative volume-weighted L2 error of the velocities `beta` (Nc, 2) at the cell centres."""
+    w = np.asarray(volumes)[:, None]
+    return float(np.sqrt(np.sum(w * (beta - exact) ** 2) / np.sum(w * exact ** 2)))
+
+
+def fem_velocity_l2(cells: int, model, exact) -> float:
+    """The same t = 0 velocity error for the FEM reference (P1, `validation.reference`) on its own
+    disk mesh of about `cells` triangles (its ring r = l also a chain of edges): the P1 velocity at
+    the triangle centroids against `exact` there, weighted by the areas. What "as accurate per
+    triangle as P1 FEM" asks of fvcell's velocity."""
+    from .reference.assembly import P1Space
+    from .reference.force import solve_velocity
+    from .reference.mesh import disk_mesh as fem_disk
+    from .reference.solver import periphery as fem_periphery
+
+    d = fem_disk(cells, model.l)
+    space = P1Space(d.triangles, len(d.points))
+    one = np.ones(len(d.points))
+    beta = solve_velocity(d.points, d.triangles, one, one, fem_periphery(space, d.points, model.l), model)[0]
+    centres = d.points[d.triangles].mean(1)
+    return centre_l2(space.geometry(d.points).area, beta[d.triangles].mean(1), exact(centres))
+
+
+def ring_at_area_radius(d, topo, model) -> dict:
+    """What-if: fvcell's t = 0 velocity error and dA/dt(0) (the run's quadratic boundary rows) with
+    the ring's vertices moved out to the radius at which the ring polygon's area is π l²,
+    l √(θ/sin θ) with θ = 2π/n_ring (the mesh made by `disk_mesh` has them on r = l, its chords
+    inside the circle). dA/dt(0) relative to the moved mesh's polygon rate, as `area_rate`."""
+    from fvcell.force_balance import ForceBalance, periphery
+    from fvcell.fvmesh import FVMesh
+
+    from .analytic import radial_velocity
+
+    theta = 2 * np.pi / len(d.ring)
+    p = d.points.copy()
+    p[d.ring] *= np.sqrt(theta / np.sin(theta))
+    mesh = FVMesh(p, d.triangles, topo=topo)
+    g = mesh.geom
+    one = np.ones(topo.n_cells)
+    v = ForceBalance(mesh, model, periphery(g.centres, model.l), boundary="quadratic").solve(one, one)
+    r = np.hypot(g.centres[:, 0], g.centres[:, 1])
+    bc = (radial_velocity(r, 1.0, 1.0, model) / r)[:, None] * g.centres
+    rb = np.hypot(p[:, 0], p[:, 1])
+    bv = (radial_velocity(rb, 1.0, 1.0, model) / np.where(rb > 0, rb, 1.0))[:, None] * p
+    bf = np.flatnonzero(topo.right < 0)
+    a, b = g.a[bf], g.b[bf]
+
+    def rate(V):
+        return float(np.sum(g.lengths[bf] * np.sum(g.normals[bf] * 0.5 * (V[a] + V[b]), 1)))
+
+    return {"ring_moved_velocity_l2": centre_l2(g.volumes, v.beta, bc),
+            "ring_moved_area_rate": (rate(v.vertex) - rate(bv)) / rate(bv)}
 
 
 RUN_CASES = (("paper-uniform", "total-stress", 1.0), ("paper-uniform", "paper-weak-form", 1.0),
@@ -202,13 +268,22 @@ def groups(sizes, ratio=1.5) -> list:
     return out
 
 
+VELOCITY_NOTE = ("The velocity error at t = 0 against P1 FEM on its own mesh of the same size (the reference's "
+                 "`disk_mesh`, its ring also a chain of edges; its velocity at the triangle centroids, area-weighted, "
+                 "as fvcell's at the cell centres), and fvcell on the same mesh with the ring's vertices moved out "
+                 "to the radius l √(θ/sin θ), θ = 2π/n_ring, at which the ring polygon's area is π l² (a what-if: "
+                 "the runs' meshes keep them on r = l).")
+
+
 def render(data) -> str:
     """The report (markdown) of `data`, the dict `main` computes and saves as error-budget.json:
     rows, no_ring, runs, spread and meta (command, seconds, code)."""
     rows, checks, runs, spread, meta = data["rows"], data["no_ring"], data["runs"], data["spread"], data["meta"]
     lines = ["# The area rate at t = 0: where the error starts", "",
              f"`{meta['command']}` ({meta['seconds']:.0f} s). {meta['code']} How the split is made: the module's "
-             "docstring (`validation/error_budget.py`)." + (f" {meta['rendered']}" if meta.get("rendered") else ""), "",
+             "docstring (`validation/error_budget.py`)." + (f" The whole runs below are those of {meta['runs_from']}."
+                                                            if meta.get("runs_from") else "")
+             + (f" {meta['rendered']}" if meta.get("rendered") else ""), "",
              "Uniform ρa = ρm = 1, l = 0.8, the exact radial solution. Relative errors; the area rate's error is the sum "
              "of the reconstruction's and the solve's shares (exactly).", ""]
     for load in LOADS:
@@ -224,6 +299,15 @@ def render(data) -> str:
             lines += ["", f"Fitted orders: velocity L2 {order(sel, 'velocity_l2'):.2f}, dA/dt(0) {order(sel, 'area_rate'):.2f}, "
                           f"reconstruction {order(sel, 'reconstruction'):.2f}, solve {order(sel, 'solve'):.2f}; "
                           f"with the quadratic rows dA/dt(0) {order(sel, 'quadratic_area_rate'):.2f}.", ""]
+        if sel and "fem_velocity_l2" in sel[0]:
+            lines += [VELOCITY_NOTE, "", "| cells | fvcell velocity L2 | FEM P1, same size | fvcell ÷ FEM | "
+                      "ring at the area radius: velocity L2 | its dA/dt(0) (quadratic rows) |", "|---|---|---|---|---|---|"]
+            lines += [f"| {r['cells']} | {r['velocity_l2']:.2e} | {r['fem_velocity_l2']:.2e} | "
+                      f"{r['velocity_l2'] / r['fem_velocity_l2']:.2f} | {r['ring_moved_velocity_l2']:.2e} | "
+                      f"{r['ring_moved_area_rate']:+.2e} |" for r in sel]
+            if len(sel) > 1:
+                lines += ["", f"Fitted orders: FEM {order(sel, 'fem_velocity_l2'):.2f}, the moved ring "
+                              f"{order(sel, 'ring_moved_velocity_l2'):.2f}.", ""]
     lines += ["## Check: no ring (δ ≡ 1, the exact β linear)", "",
               "| load | cells | velocity L2 | dA/dt(0) |", "|---|---|---|---|"]
     lines += [f"| {c['load']} | {c['cells']} | {c['velocity_l2']:.1e} | {c['area_rate']:+.1e} |" for c in checks]
@@ -282,6 +366,12 @@ def main(args, argv=None) -> int:
     spread = run_whatif(args.spread, workers=args.workers, cases=(SPREAD_CASE,)) if args.spread else []
     meta = {"command": f"python -m validation {' '.join(argv if argv is not None else sys.argv[1:])}",
             "seconds": time.perf_counter() - t0, "code": code_version()}
+    if args.reuse_runs:
+        old = json.loads(Path(args.reuse_runs).read_text())
+        runs, spread = runs or old["runs"], spread or old["spread"]
+        m0 = old["meta"]
+        kept = m0.get("runs_from", f"`{m0['command']}` ({m0['seconds']:.0f} s; {m0['code'].removeprefix('Code: ').rstrip('.')})")
+        meta["runs_from"] = kept
     data = {"rows": rows, "no_ring": checks, "runs": runs, "spread": spread, "meta": meta}
     md = render(data)
     args.out.mkdir(parents=True, exist_ok=True)
