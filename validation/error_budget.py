@@ -96,11 +96,9 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
         return (u / np.where(r > 0, r, 1.0))[:, None] * x
 
     bc, bv = exact(g.centres), exact(d.points)
-    bf = np.flatnonzero(topo.right < 0)
-    a, b = g.a[bf], g.b[bf]
 
     def rate(V):
-        return float(np.sum(g.lengths[bf] * np.sum(g.normals[bf] * 0.5 * (V[a] + V[b]), 1)))
+        return area_rate(g, V)
 
     r_exact = rate(bv)
     u1 = float(exact(np.array([[1.0, 0.0]]))[0, 0])
@@ -116,7 +114,7 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
     l2 = centre_l2(g.volumes, v.beta, bc)
     # (the boundary rows change the vertex values only: the cell-centre error is the same with them)
     out = {} if no_ring else {"fem_velocity_l2": fem_velocity_l2(cells, m, exact),
-                              **ring_at_area_radius(d, topo, m)}
+                              **ring_at_area_radius(d, topo, m, exact)}
     return {"cells": int(topo.n_cells), "load": load, "no_ring": no_ring, "velocity_l2": l2, **out,
             "area_rate": (rate(v.vertex) - r_exact) / r_exact,
             "reconstruction": (rate(P @ bc) - r_exact) / r_exact,
@@ -150,15 +148,21 @@ def fem_velocity_l2(cells: int, model, exact) -> float:
     return centre_l2(space.geometry(d.points).area, beta[d.triangles].mean(1), exact(centres))
 
 
-def ring_at_area_radius(d, topo, model) -> dict:
+def area_rate(g, V) -> float:
+    """Ȧ of the polygon of the geometry `g` when its vertices move with V (Nv, 2): Σ over the
+    boundary faces of |f| n·(v_a + v_b)/2, exact for a polygon."""
+    bf = np.flatnonzero(g.topo.right < 0)
+    return float(np.sum(g.lengths[bf] * np.sum(g.normals[bf] * 0.5 * (V[g.a[bf]] + V[g.b[bf]]), 1)))
+
+
+def ring_at_area_radius(d, topo, model, exact) -> dict:
     """What-if: fvcell's t = 0 velocity error and dA/dt(0) (the run's quadratic boundary rows) with
     the ring's vertices moved out to the radius at which the ring polygon's area is π l²,
     l √(θ/sin θ) with θ = 2π/n_ring (the mesh made by `disk_mesh` has them on r = l, its chords
-    inside the circle). dA/dt(0) relative to the moved mesh's polygon rate, as `area_rate`."""
+    inside the circle); `exact(x)` the exact velocity at the points x. dA/dt(0) relative to the
+    moved polygon's exact rate, as `area_rate` is."""
     from fvcell.force_balance import ForceBalance, periphery
     from fvcell.fvmesh import FVMesh
-
-    from .analytic import radial_velocity
 
     theta = 2 * np.pi / len(d.ring)
     p = d.points.copy()
@@ -167,18 +171,9 @@ def ring_at_area_radius(d, topo, model) -> dict:
     g = mesh.geom
     one = np.ones(topo.n_cells)
     v = ForceBalance(mesh, model, periphery(g.centres, model.l), boundary="quadratic").solve(one, one)
-    r = np.hypot(g.centres[:, 0], g.centres[:, 1])
-    bc = (radial_velocity(r, 1.0, 1.0, model) / r)[:, None] * g.centres
-    rb = np.hypot(p[:, 0], p[:, 1])
-    bv = (radial_velocity(rb, 1.0, 1.0, model) / np.where(rb > 0, rb, 1.0))[:, None] * p
-    bf = np.flatnonzero(topo.right < 0)
-    a, b = g.a[bf], g.b[bf]
-
-    def rate(V):
-        return float(np.sum(g.lengths[bf] * np.sum(g.normals[bf] * 0.5 * (V[a] + V[b]), 1)))
-
-    return {"ring_moved_velocity_l2": centre_l2(g.volumes, v.beta, bc),
-            "ring_moved_area_rate": (rate(v.vertex) - rate(bv)) / rate(bv)}
+    r_exact = area_rate(g, exact(p))
+    return {"ring_moved_velocity_l2": centre_l2(g.volumes, v.beta, exact(g.centres)),
+            "ring_moved_area_rate": (area_rate(g, v.vertex) - r_exact) / r_exact}
 
 
 RUN_CASES = (("paper-uniform", "total-stress", 1.0), ("paper-uniform", "paper-weak-form", 1.0),
