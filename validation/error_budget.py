@@ -155,18 +155,27 @@ def area_rate(g, V) -> float:
     return float(np.sum(g.lengths[bf] * np.sum(g.normals[bf] * 0.5 * (V[g.a[bf]] + V[g.b[bf]]), 1)))
 
 
-def ring_at_area_radius(d, topo, model, exact) -> dict:
+def ring_moved(d, c: float = 1.0):
+    """The DiskMesh `d` with its ring's vertices at radius l (1 + c (√(θ/sin θ) − 1)), θ = 2π/n_ring:
+    c = 1 puts them where the ring polygon's area is π l²."""
+    from dataclasses import replace
+
+    theta = 2 * np.pi / len(d.ring)
+    p = d.points.copy()
+    p[d.ring] *= 1.0 + c * (np.sqrt(theta / np.sin(theta)) - 1.0)
+    return replace(d, points=p)
+
+
+def ring_at_area_radius(d, topo, model, exact, c: float = 1.0) -> dict:
     """What-if: fvcell's t = 0 velocity error and dA/dt(0) (the run's quadratic boundary rows) with
     the ring's vertices moved out to the radius at which the ring polygon's area is π l²,
     l √(θ/sin θ) with θ = 2π/n_ring (the mesh made by `disk_mesh` has them on r = l, its chords
     inside the circle); `exact(x)` the exact velocity at the points x. dA/dt(0) relative to the
-    moved polygon's exact rate, as `area_rate` is."""
+    moved polygon's exact rate, as `area_rate` is. `c` scales the move (`ring_moved`)."""
     from fvcell.force_balance import ForceBalance, periphery
     from fvcell.fvmesh import FVMesh
 
-    theta = 2 * np.pi / len(d.ring)
-    p = d.points.copy()
-    p[d.ring] *= np.sqrt(theta / np.sin(theta))
+    p = ring_moved(d, c).points
     mesh = FVMesh(p, d.triangles, topo=topo)
     g = mesh.geom
     one = np.ones(topo.n_cells)
@@ -195,23 +204,40 @@ def _whatif_job(scene, load, cells, boundary):
     return np.asarray(r.series["t"]), np.asarray(r.series["area"]), r.n_cells
 
 
-def run_whatif(sizes, runs_dir=None, workers: int = 2, cases=None) -> list:
-    """Area error over t <= 1, fvcell with P's and with the quadratic boundary rows at each size of
-    `sizes` and the FEM run at 5k, against two references: refine's finest FEM level (16k, τ = 5e-4)
-    and the Richardson extrapolation of its two finest levels (4k at τ = 1e-3 and 16k at τ = 5e-4;
-    h² and τ² both fall 4× a level: A∞ ≈ A16 + (A16 − A4)/3). Their difference is the finest
-    level's own error, below which a comparison says nothing. fvcell's runs go to a local pool of
-    `workers` processes."""
-    from fvcell.pool import SingleThreadPool
-
+def reference_errors(scene, load, t_ref, runs_dir=None):
+    """(errors, FEM 5k's errors, the finest level's own error) for `scene`, `load`: errors(t, a) is
+    the largest |A(t)/A(0) − A_ref(t)/A_ref(0)| over t ≤ 1 against two references, refine's finest
+    FEM level (16k, τ = 5e-4) and the Richardson extrapolation of its two finest levels (4k at
+    τ = 1e-3 and 16k at τ = 5e-4; h² and τ² both fall 4× a level: A∞ ≈ A16 + (A16 − A4)/3), as
+    a pair. Their difference is the finest level's own error, below which a comparison says
+    nothing. The FEM runs are taken from `runs_dir` (results/validation/runs) or run and kept there."""
     from .compare import get_run, scene_params
 
     runs_dir = Path(runs_dir) if runs_dir else Path(__file__).resolve().parents[1] / "results" / "validation" / "runs"
 
-    def fem(scene, load, cells, dt, t_end):
-        r = get_run("fem", scene, scene_params(scene, overrides=dict(load=load, cells=cells, dt=dt, t_end=t_end)),
+    def fem(cells, dt):
+        r = get_run("fem", scene, scene_params(scene, overrides=dict(load=load, cells=cells, dt=dt, t_end=t_ref)),
                     runs_dir=runs_dir, reuse=True)
         return np.asarray(r.series["t"]), np.asarray(r.series["area"])
+
+    (t16, a16), (t4, a4) = fem(16000, 5e-4), fem(4000, 1e-3)
+
+    def errors(t, a):
+        keep = t <= 1.0 + 1e-12
+        t, rel = t[keep], a[keep] / a[0]
+        r16 = np.interp(t, t16, a16) / a16[0]
+        r4 = np.interp(t, t4, a4) / a4[0]
+        rich = r16 + (r16 - r4) / 3.0
+        return float(np.max(np.abs(rel - r16))), float(np.max(np.abs(rel - rich)))
+
+    return errors, errors(*fem(5000, 1e-3)), errors(t16, a16)[1]
+
+
+def run_whatif(sizes, runs_dir=None, workers: int = 2, cases=None) -> list:
+    """Area error over t <= 1 (`reference_errors`), fvcell with P's and with the quadratic boundary
+    rows at each size of `sizes`, and the FEM run at 5k. fvcell's runs go to a local pool of
+    `workers` processes."""
+    from fvcell.pool import SingleThreadPool
 
     pool = SingleThreadPool(workers)
     try:
@@ -220,19 +246,7 @@ def run_whatif(sizes, runs_dir=None, workers: int = 2, cases=None) -> list:
                    for v, b in VARIANTS.items()}
         out = []
         for scene, load, t_ref in cases:
-            (t16, a16), (t4, a4) = fem(scene, load, 16000, 5e-4, t_ref), fem(scene, load, 4000, 1e-3, t_ref)
-            t5, a5 = fem(scene, load, 5000, 1e-3, t_ref)
-
-            def errors(t, a):
-                keep = t <= 1.0 + 1e-12
-                t, rel = t[keep], a[keep] / a[0]
-                r16 = np.interp(t, t16, a16) / a16[0]
-                r4 = np.interp(t, t4, a4) / a4[0]
-                rich = r16 + (r16 - r4) / 3.0
-                return float(np.max(np.abs(rel - r16))), float(np.max(np.abs(rel - rich)))
-
-            fem5 = errors(t5, a5)
-            own = errors(t16, a16)[1]
+            errors, fem5, own = reference_errors(scene, load, t_ref, runs_dir)
             for n in sizes:
                 row = {"scene": scene, "load": load, "cells_target": n, "fem_5k": fem5, "reference_own_error": own}
                 for name in VARIANTS:
