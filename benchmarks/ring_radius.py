@@ -47,7 +47,7 @@ def t0_scan(cells, cs):
         r = np.hypot(x[:, 0], x[:, 1])
         return (radial_velocity(r, 1.0, 1.0, m) / np.where(r > 0, r, 1.0))[:, None] * x
 
-    return [{"c": c, **ring_at_area_radius(d, topo, m, exact, c)} for c in cs]
+    return [{"cells": int(topo.n_cells), "c": c, **ring_at_area_radius(d, topo, m, exact, c)} for c in cs]
 
 
 def whole_runs(sizes):
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     scan = t0_scan(a.cells[0], a.scan)
     for s in scan:
-        print(f"t = 0, {a.cells[0]} cells, c = {s['c']:g}: velocity L2 {s['ring_moved_velocity_l2']:.2e}, "
+        print(f"t = 0, {s['cells']} cells, c = {s['c']:g}: velocity L2 {s['ring_moved_velocity_l2']:.2e}, "
               f"dA/dt(0) {s['ring_moved_area_rate']:+.2e}", flush=True)
     runs = whole_runs(a.cells)
     write_json({"command": "python benchmarks/ring_radius.py " + " ".join(argv if argv is not None else sys.argv[1:]),
