@@ -36,18 +36,12 @@ def t0_scan(cells, cs):
     from fvcell.geometry import Topology
     from fvcell.mesh import disk_mesh
     from fvcell.parameters import Model
-    from validation.analytic import radial_velocity
-    from validation.error_budget import ring_at_area_radius
+    from validation.error_budget import exact_velocity, ring_at_area_radius
 
     d = disk_mesh(cells, l=0.8)
     topo = Topology.from_triangles(d.triangles)
     m = Model(load=LOAD, l=0.8)
-
-    def exact(x):
-        r = np.hypot(x[:, 0], x[:, 1])
-        return (radial_velocity(r, 1.0, 1.0, m) / np.where(r > 0, r, 1.0))[:, None] * x
-
-    return [{"cells": int(topo.n_cells), "c": c, **ring_at_area_radius(d, topo, m, exact, c)} for c in cs]
+    return [{"cells": int(topo.n_cells), "c": c, **ring_at_area_radius(d, topo, m, exact_velocity(m), c)} for c in cs]
 
 
 def whole_runs(sizes):

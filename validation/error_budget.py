@@ -76,8 +76,6 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
     from fvcell.mesh import disk_mesh
     from fvcell.parameters import Model
 
-    from .analytic import radial_loads, radial_velocity
-
     d = disk_mesh(cells, l=0.8)
     topo = Topology.from_triangles(d.triangles)
     mesh = FVMesh(d.points, d.triangles, topo=topo)
@@ -89,12 +87,7 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
     v = fbal.solve(one, one)
     P = stencil_matrix(topo, fbal.stress.weights(g))
 
-    def exact(x):
-        r = np.hypot(x[:, 0], x[:, 1])
-        # no ring: f uniform, no line force; u = F_b r / 2 (F_b = f(1) for total-stress)
-        u = radial_velocity(r, 1.0, 1.0, m) if not no_ring else radial_loads(1.0, 1.0, m)[1] * r / 2
-        return (u / np.where(r > 0, r, 1.0))[:, None] * x
-
+    exact = exact_velocity(m, no_ring)
     bc, bv = exact(g.centres), exact(d.points)
 
     def rate(V):
@@ -122,6 +115,19 @@ def budget(cells: int, load: str, *, no_ring: bool = False) -> dict:
             "polygon_vs_circle": (r_exact - 2 * np.pi * u1) / (2 * np.pi * u1),
             "quadratic_area_rate": (rate(vq.vertex) - r_exact) / r_exact,
             "quadratic_reconstruction": (rate(quadratic(P @ bc, bc)) - r_exact) / r_exact}
+
+
+def exact_velocity(model, no_ring: bool = False):
+    """x (n, 2) -> the exact β at x for uniform ρa = ρm = 1 (`analytic.radial_velocity`); no_ring:
+    δ ≡ 1, f uniform and no line force, u = F_b r / 2 (F_b = f(1) for total-stress)."""
+    from .analytic import radial_loads, radial_velocity
+
+    def exact(x):
+        r = np.hypot(x[:, 0], x[:, 1])
+        u = radial_velocity(r, 1.0, 1.0, model) if not no_ring else radial_loads(1.0, 1.0, model)[1] * r / 2
+        return (u / np.where(r > 0, r, 1.0))[:, None] * x
+
+    return exact
 
 
 def centre_l2(volumes, beta, exact) -> float:
