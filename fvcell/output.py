@@ -301,7 +301,9 @@ class Checkpoints:
 
 class Figures:
     """The PNG figures (`fvcell.plotting.all_figures`) and the movie (`fvcell.movie.run_movie`) when
-    the run ends."""
+    the run ends. The movie reads the field frames on disk and the figures draw the result in
+    memory, so the movie is made in a forked process beside them (`beside`): the same files, and
+    the run ends when the slower of the two does, not after both."""
 
     def __init__(self, out):
         self.out = out
@@ -310,10 +312,59 @@ class Figures:
         pass
 
     def finish(self, result, error):
-        from . import movie, plotting
+        from . import plotting
 
-        plotting.all_figures(result, self.out)
-        movie.run_movie(self.out)
+        with beside(_movie, self.out):
+            plotting.all_figures(result, self.out)
+
+
+def _movie(out):
+    from . import movie
+
+    return movie.run_movie(out)
+
+
+def can_fork() -> bool:
+    """Whether `beside` runs its job in a forked process: a 'fork' start method, a second core, and
+    not a daemonic process (which may not have children)."""
+    import multiprocessing as mp
+
+    return ("fork" in mp.get_all_start_methods() and (os.cpu_count() or 1) > 1
+            and not mp.current_process().daemon)
+
+
+class beside:
+    """`with beside(job, *args): block` runs job(*args) in a forked process while the block runs and
+    waits for it at the end of the block; job's exception (or the block's) is raised there. Where no
+    fork is possible (`can_fork`), or the process dies, job runs in this process after the block."""
+
+    def __init__(self, job, *args):
+        self.job, self.args, self.pool, self.future = job, args, None, None
+
+    def __enter__(self):
+        if can_fork():
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(1, mp_context=mp.get_context("fork"))
+            self.future = self.pool.submit(self.job, *self.args)
+        return self
+
+    def __exit__(self, kind, err, tb):
+        from concurrent.futures.process import BrokenProcessPool
+
+        if self.pool is None:
+            if kind is None:
+                self.job(*self.args)
+            return False
+        try:
+            self.future.result()
+        except BrokenProcessPool:   # the child died (killed, out of memory): make it here
+            if kind is None:
+                self.job(*self.args)
+        finally:
+            self.pool.shutdown()
+        return False
 
 
 # ---------------------------------------------------------------------------------------------

@@ -39,3 +39,39 @@ def test_movie_command_remakes_it_and_refuses_what_it_cannot_write(run_dir, tmp_
     if not animation.writers.is_available("ffmpeg"):
         assert main(["movie", str(run_dir), "--format", "mp4"]) == 2
         assert "ffmpeg" in capsys.readouterr().err
+
+
+def _pid_into(path):
+    import os
+
+    path.write_text(str(os.getpid()))
+
+
+def _fails(path):
+    raise RuntimeError(f"no movie in {path}")
+
+
+def test_the_movie_is_made_beside_the_figures_and_is_the_same_file(run_dir, tmp_path):
+    """`fvcell run` makes the movie in a forked process while it draws the PNG figures
+    (`output.beside`): the file is byte for byte what `write_movie` makes here afterwards."""
+    import os
+
+    assert (run_dir / "movie.gif").read_bytes() == movie.write_movie(run_dir, out=tmp_path / "here.gif").read_bytes()
+    assert output.can_fork() == ((os.cpu_count() or 1) > 1)   # Linux: fork whenever there is a second core
+    pid = tmp_path / "pid"
+    with output.beside(_pid_into, pid):
+        pass
+    assert pid.exists() and int(pid.read_text()) != os.getpid()   # the job ran in another process
+
+
+def test_beside_raises_the_jobs_error_and_runs_it_here_without_a_fork(tmp_path, monkeypatch):
+    import os
+
+    with pytest.raises(RuntimeError, match="no movie in"):
+        with output.beside(_fails, tmp_path):
+            pass
+    monkeypatch.setattr(output, "can_fork", lambda: False)
+    pid = tmp_path / "pid"
+    with output.beside(_pid_into, pid):
+        assert not pid.exists()          # after the block, not before
+    assert int(pid.read_text()) == os.getpid()
