@@ -32,9 +32,9 @@ def one_after_the_other(result, run):
 
 
 def beside_each_other(result, run):
-    from fvcell import output, plotting
+    from fvcell import movie, output, plotting
 
-    with output.beside(output._movie, run):
+    with output.beside(movie.run_movie, run):
         plotting.all_figures(result, run)
 
 

@@ -4,8 +4,8 @@
     OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python benchmarks/transport_amg.py [--cells 20000 50000 100000]
 
 Runs the paper-uniform scene (fixed τ = 1e-3) for 26 steps and keeps the transport systems with no
-rank-one part
-(A, b, x0, the solver's kept solutions) of steps 21–26 as `solvers.jacobi_bicgstab` receives them.
+rank-one part (A, b, x0, the solver's kept solutions) of steps 21–26 as `solvers.jacobi_bicgstab`
+receives them.
 Then, per system, the best of 3 of: fvcell's solve as the run makes it (Jacobi-BiCGSTAB to
 TRANSPORT_RTOL from the warm start over the kept solutions, `solvers.projected_start`), and BiCGSTAB
 to the same tolerance from the same warm start preconditioned by one V-cycle of pyamg's smoothed
@@ -38,19 +38,19 @@ def best_ms(f, repeat=3):
 
 
 def systems(cells, steps=26, keep=6):
-    """The (A, b, x0, kept solutions) the myosin solver gets in the last `keep` of `steps` steps."""
+    """The (A, b, x0, kept solutions) of the transport solves with no rank-one part in the last
+    `keep` of `steps` steps."""
     import fvcell.solvers as S
     from fvcell.simulation import initial_stepper, make_setup
 
-    kept, record, solve = [], [False], S.jacobi_bicgstab
+    found, record, solve = [], [False], S.jacobi_bicgstab
 
-    def spy(A, b, rtol, what="transport", x0=None, rank_one=None, kept_solutions=()):
+    def spy(A, b, rtol, what="transport", x0=None, rank_one=None, kept=()):
         if record[0] and rank_one is None:
-            kept.append((A.tocsr().copy(), b.copy(), np.array(x0), [k.copy() for k in kept_solutions]))
-        return solve(A, b, rtol, what, x0=x0, rank_one=rank_one, kept=kept_solutions)
+            found.append((A.tocsr().copy(), b.copy(), np.array(x0), [k.copy() for k in kept]))
+        return solve(A, b, rtol, what, x0=x0, rank_one=rank_one, kept=kept)
 
-    S.jacobi_bicgstab = lambda A, b, rtol, what="transport", x0=None, rank_one=None, kept=(): \
-        spy(A, b, rtol, what, x0, rank_one, kept)
+    S.jacobi_bicgstab = spy
     try:
         st = initial_stepper(make_setup("paper-uniform", cells=cells, dt=1e-3, rtol=0.0, scheme="sbdf2"))
         for i in range(steps):
@@ -58,7 +58,7 @@ def systems(cells, steps=26, keep=6):
             st.step()
     finally:
         S.jacobi_bicgstab = solve
-    return kept
+    return found
 
 
 def one_size(cells) -> dict:

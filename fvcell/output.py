@@ -312,16 +312,10 @@ class Figures:
         pass
 
     def finish(self, result, error):
-        from . import plotting
+        from . import movie, plotting
 
-        with beside(_movie, self.out):
+        with beside(movie.run_movie, self.out):
             plotting.all_figures(result, self.out)
-
-
-def _movie(out):
-    from . import movie
-
-    return movie.run_movie(out)
 
 
 def can_fork() -> bool:
