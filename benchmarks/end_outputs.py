@@ -7,7 +7,8 @@ run makes them, `fvcell.output.beside`) the movie in a forked process beside the
 Without --run it first makes the default run (`fvcell.run("paper-uniform")`, figures off) in
 results/benchmarks/end_outputs_run/ and keeps its Result beside it (result.pkl), so that a second call
 times the same run again. Then, --repeat times each and alternating: `plotting.all_figures` followed
-by `movie.run_movie` (one after the other), and the two under `output.beside` (as the run does).
+by `movie.run_movie` (one after the other, as before 2d59f6a), and the run's own end
+(`output.Figures.finish`: the movie beside the figures).
 Writes seconds per call, their medians, and whether both movies were the same bytes.
 """
 from __future__ import annotations
@@ -32,10 +33,9 @@ def one_after_the_other(result, run):
 
 
 def beside_each_other(result, run):
-    from fvcell import movie, output, plotting
+    from fvcell import output
 
-    with output.beside(movie.run_movie, run):
-        plotting.all_figures(result, run)
+    output.Figures(run).finish(result, None)   # what the run does
 
 
 def main(argv=None) -> int:
