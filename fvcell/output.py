@@ -330,7 +330,8 @@ def can_fork() -> bool:
 class beside:
     """`with beside(job, *args): block` runs job(*args) in a forked process while the block runs and
     waits for it at the end of the block; job's exception (or the block's) is raised there. Where no
-    fork is possible (`can_fork`), or the process dies, job runs in this process after the block."""
+    fork is possible (`can_fork`) or it fails, or the process dies, job runs in this process after
+    the block."""
 
     def __init__(self, job, *args):
         self.job, self.args, self.pool, self.future = job, args, None, None
@@ -340,8 +341,15 @@ class beside:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
-            self.pool = ProcessPoolExecutor(1, mp_context=mp.get_context("fork"))
-            self.future = self.pool.submit(self.job, *self.args)
+            try:
+                self.pool = ProcessPoolExecutor(1, mp_context=mp.get_context("fork"))
+                self.future = self.pool.submit(self.job, *self.args)
+            except (OSError, RuntimeError, DeprecationWarning):
+                # no fork after all: out of memory, or Python >= 3.12's warning on forking a process
+                # with threads (the force balance's prefetch) turned into an error by a filter
+                if self.pool is not None:
+                    self.pool.shutdown()
+                self.pool = None
         return self
 
     def __exit__(self, kind, err, tb):

@@ -64,14 +64,21 @@ def test_the_movie_is_made_beside_the_figures_and_is_the_same_file(run_dir, tmp_
     assert pid.exists() and int(pid.read_text()) != os.getpid()   # the job ran in another process
 
 
-def test_beside_raises_the_jobs_error_and_runs_it_here_without_a_fork(tmp_path, monkeypatch):
+def test_beside_raises_the_jobs_error_and_runs_it_here_without_a_fork_or_when_it_fails(tmp_path, monkeypatch):
     import os
 
     with pytest.raises(RuntimeError, match="no movie in"):
         with output.beside(_fails, tmp_path):
             pass
-    monkeypatch.setattr(output, "can_fork", lambda: False)
-    pid = tmp_path / "pid"
-    with output.beside(_pid_into, pid):
-        assert not pid.exists()          # after the block, not before
-    assert int(pid.read_text()) == os.getpid()
+    from concurrent.futures import ProcessPoolExecutor
+
+    def no_fork(*args, **kwargs):
+        raise DeprecationWarning("This process is multi-threaded, use of fork() may lead to deadlocks")
+
+    for where, what, instead in ((output, "can_fork", lambda: False), (ProcessPoolExecutor, "submit", no_fork)):
+        with monkeypatch.context() as m:
+            m.setattr(where, what, instead)
+            pid = tmp_path / f"pid_{what}"
+            with output.beside(_pid_into, pid):
+                assert not pid.exists()          # after the block, not before
+            assert int(pid.read_text()) == os.getpid()
