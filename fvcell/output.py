@@ -218,8 +218,9 @@ class Fields:
 
 class Progress:
     """One line on stderr every `seconds`: steps done (of `steps`; None for an adaptive run),
-    simulated time, elapsed, ETA (from the steps, or from the simulated time when adaptive); first
-    the `header` line (the scene, the mesh and the stepping the run takes)."""
+    simulated time, elapsed, ETA (from the steps, or from the simulated time when adaptive; "-"
+    before the first step); first the `header` line (the scene, the mesh and the stepping the run
+    takes)."""
 
     def __init__(self, steps, seconds: float = 2.0, stream=None, start: int = 0, t_end=None, t_start=0.0, header=None):
         self.steps, self.seconds, self.stream, self.start = steps, seconds, stream or sys.stderr, start
@@ -236,14 +237,15 @@ class Progress:
             return
         self.last = now
         el = now - self.t0
+        # the ETA extrapolates the run so far; before its first step there is nothing to extrapolate
         if self.steps is not None:
-            eta = el / max(level.n - self.start, 1) * (self.steps - level.n)
+            eta = el / (level.n - self.start) * (self.steps - level.n) if level.n > self.start else None
             done = f"step {level.n}/{self.steps}"
         else:
-            eta = el / max(level.t - self.t_start, 1e-300) * (self.t_end - level.t)
+            eta = el / (level.t - self.t_start) * (self.t_end - level.t) if level.t > self.t_start else None
             done = f"step {level.n} (adaptive)"
         self.stream.write(f"{done}  t = {level.t:.4f}  area = {row['area']:.5f}  "
-                          f"elapsed {el:.0f} s  ETA {eta:.0f} s\n")
+                          f"elapsed {el:.0f} s  ETA {'-' if eta is None else f'{eta:.0f} s'}\n")
         self.stream.flush()
 
     def finish(self, result, error):

@@ -336,3 +336,21 @@ def test_resume_and_mesh_input_errors(tmp_path, capsys, monkeypatch):
         code, err, _ = cli(capsys, *args, "--quiet")
         assert code == 2 and err.startswith("fvcell: error: ") and message in err, (args, err)
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("steps", [None, 100], ids=["adaptive", "fixed"])
+def test_progress_gives_no_eta_before_the_first_step_and_extrapolates_after(monkeypatch, steps):
+    """Progress's ETA: the elapsed time scaled by what is left (of t_end, or of the steps); '-' at the
+    first level, where a run has taken no step (an adaptive run's ETA was 1e298 s there)."""
+    import io
+    from types import SimpleNamespace
+
+    clock = iter([0.0, 5.0, 30.0])            # Progress created; the first level; a quarter of the run done
+    monkeypatch.setattr(output.time, "perf_counter", lambda: next(clock))
+    out = io.StringIO()
+    p = output.Progress(steps, seconds=0.0, stream=out, t_end=4.0)
+    p.on_level(SimpleNamespace(n=0, t=0.0), None, {"area": np.pi})
+    p.on_level(SimpleNamespace(n=25, t=1.0), None, {"area": np.pi})
+    first, quarter = out.getvalue().splitlines()
+    assert first.endswith("elapsed 5 s  ETA -")
+    assert quarter.endswith("elapsed 30 s  ETA 90 s")    # 30 s for a quarter: 90 s for the rest
