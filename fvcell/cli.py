@@ -24,8 +24,8 @@ def parser() -> argparse.ArgumentParser:
                    "with --resume, the run's own)")
     r.add_argument("--t-end", type=str, default=None, help=f"end time T (default {_DEF.t_end:g})")
     r.add_argument("--cells", type=str, default=None, help=f"target number of triangles, {MIN_CELLS} to {MAX_CELLS} "
-                   f"(default {_DEF.cells}); the time per step grows about as cells^1.0-1.1 and the spatial error "
-                   "falls as 1/cells")
+                   f"(default {_DEF.cells}); a doubling of cells costs about 1.9x a step up to 20000 and 2.2-2.6x "
+                   "above (docs/performance.md), and the spatial error falls as 1/cells")
     r.add_argument("--load", choices=LOADS, default=None, help="active-stress load (decision D1 of docs/model.md; "
                    "default total-stress)")
     r.add_argument("--rtol", type=str, default=None,
